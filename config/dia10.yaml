@@ -1,0 +1,61 @@
+# dia10_avoidance default profile: the Motoman DIA10 cell of the paper (shared/paper/).
+# A ROS 2 params file: `<node> --ros-args --params-file config/dia10.yaml`.
+# Robot-wide values sit under /** so every node agrees on them; each node has its section.
+# Every value is validated at start-up (dia10_avoidance/core/*_config.py holds the schemas,
+# with units and allowed ranges).
+
+/**:
+  ros__parameters:
+    robot:
+      urdf_file: package://dia10_avoidance/urdf/dia10.urdf
+      robot_description: ''
+      base_frame: base_link
+      tool_frame: tool0
+      # All 15 joints, in joint_states order.
+      joints: [torso_joint_b1,
+               arm_left_joint_1_s, arm_left_joint_2_l, arm_left_joint_3_e, arm_left_joint_4_u,
+               arm_left_joint_5_r, arm_left_joint_6_b, arm_left_joint_7_t,
+               arm_right_joint_1_s, arm_right_joint_2_l, arm_right_joint_3_e,
+               arm_right_joint_4_u, arm_right_joint_5_r, arm_right_joint_6_b,
+               arm_right_joint_7_t]
+      # The controlled chain of the paper: torso + left arm, n = 8 (command order).
+      controlled_joints: [torso_joint_b1,
+                          arm_left_joint_1_s, arm_left_joint_2_l, arm_left_joint_3_e,
+                          arm_left_joint_4_u, arm_left_joint_5_r, arm_left_joint_6_b,
+                          arm_left_joint_7_t]
+      # q0 (rad): tool at p0 = [0.816, 0.656, 1.337] m with R0 = I; right arm parked.
+      start_configuration: [-1.011403867, 0.667953193, 0.55403575, -0.532525326,
+                            0.746978893, -0.211271758, -1.189476527, 0.815239505,
+                            0.0, 1.4, 0.0, 1.0, 0.0, 0.5, 0.0]
+      sphere_spacing: 0.1        # m, largest gap d between sphere centres (Step 3)
+
+controller:
+  ros__parameters:
+    rate_hz: 500.0               # Hz
+    kp: 70.0                     # K_p, 1/s (eq. 11)
+    ko: 70.0                     # K_o, rad/s (eq. 13)
+    alpha: -0.01                 # null-space gain (eq. 15), negative: descends U
+    link_gain: 5.0               # k_LO (eq. 16-17)
+    link_eta_lim: 0.6            # eta_lim, m
+    ee_v_max: 0.35               # v_max, m/s (eq. 19)
+    ee_rho: 0.6                  # rho, m
+    ee_b: 9.0                    # b
+    goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1, m
+    goal_orientation: [0.0, 0.0, 0.0, 1.0]   # R0 = I as [x, y, z, w]
+
+depth_ingest:
+  ros__parameters:
+    min_range: 0.8               # m, Kinect default range
+    max_range: 4.0               # m
+    camera_position: [2.25, 0.0, 0.96]                            # m, in front, facing
+    camera_rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]    # rad, optical frame
+
+cloud_filter:
+  ros__parameters:
+    method: spheres              # spheres (Steps 1-6) or capsules
+    padding: 0.03                # m
+    influence_range: 0.6         # m, eta_lim: farther points are dropped
+
+mock_robot:
+  ros__parameters:
+    rate_hz: 500.0               # Hz

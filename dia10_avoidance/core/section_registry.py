@@ -1,0 +1,14 @@
+"""Node name -> configuration schema of its profile section."""
+
+from __future__ import annotations
+
+from .controller_config import ControllerConfig
+from .io_config import MockRobotConfig
+from .perception_config import CloudFilterConfig, DepthIngestConfig
+
+SECTIONS: dict[str, type] = {
+    'controller': ControllerConfig,
+    'depth_ingest': DepthIngestConfig,
+    'cloud_filter': CloudFilterConfig,
+    'mock_robot': MockRobotConfig,
+}

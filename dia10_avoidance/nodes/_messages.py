@@ -1,0 +1,120 @@
+"""Messages <-> numpy arrays (no maths here).
+
+PointCloud2 clouds are unorganised (height 1), little-endian, with float32 fields
+x, y, z at offsets 0, 4, 8 (point_step 12 when written by this package; any point_step
+and extra fields are accepted on input).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from builtin_interfaces.msg import Time
+import numpy as np
+from sensor_msgs.msg import JointState, PointCloud2, PointField
+from std_msgs.msg import Header
+
+_XYZ_FIELDS = [
+    PointField(name='x', offset=0, datatype=PointField.FLOAT32, count=1),
+    PointField(name='y', offset=4, datatype=PointField.FLOAT32, count=1),
+    PointField(name='z', offset=8, datatype=PointField.FLOAT32, count=1),
+]
+
+
+class MessageError(ValueError):
+    """A message that cannot be used as it is; the text says why."""
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def xyz_to_cloud(points: np.ndarray, frame_id: str, stamp: Time) -> PointCloud2:
+    """An unorganised PointCloud2 (x, y, z float32) from a (k x 3) array."""
+    pts = np.ascontiguousarray(points, dtype='<f4').reshape(-1, 3)
+    msg = PointCloud2()
+    msg.header = Header(frame_id=frame_id, stamp=stamp)
+    msg.height = 1
+    msg.width = pts.shape[0]
+    msg.fields = _XYZ_FIELDS
+    msg.is_bigendian = False
+    msg.point_step = 12
+    msg.row_step = 12 * pts.shape[0]
+    msg.is_dense = True
+    msg.data = pts.tobytes()
+    return msg
+
+
+def cloud_to_xyz(msg: PointCloud2) -> np.ndarray:
+    """A (k x 3) float32 array of the finite x, y, z of a PointCloud2.
+
+    Raises MessageError for a cloud whose layout does not hold float32 x, y, z.
+    """
+    if msg.is_bigendian:
+        raise MessageError('big-endian clouds are not supported')
+    offsets = {}
+    for f in msg.fields:
+        if f.name in ('x', 'y', 'z'):
+            if f.datatype != PointField.FLOAT32 or f.count != 1:
+                raise MessageError(f'field {f.name} is not a single float32')
+            offsets[f.name] = f.offset
+    if set(offsets) != {'x', 'y', 'z'}:
+        raise MessageError(f'cloud lacks x, y, z fields (has {[f.name for f in msg.fields]})')
+    count = msg.width * msg.height
+    step = msg.point_step
+    if step < 12 or max(offsets.values()) + 4 > step:
+        raise MessageError(f'point_step {step} too small for its fields')
+    if len(msg.data) < count * step or msg.row_step * msg.height < count * step:
+        raise MessageError(f'data holds {len(msg.data)} bytes, expected {count * step}')
+    if count == 0:
+        return np.zeros((0, 3), dtype=np.float32)
+    raw = np.frombuffer(bytes(msg.data[: count * step]) if not isinstance(msg.data, bytes)
+                        else msg.data[: count * step], dtype=np.uint8).reshape(count, step)
+    if offsets == {'x': 0, 'y': 4, 'z': 8}:
+        pts = raw[:, :12].copy().view('<f4').reshape(count, 3)
+    else:
+        pts = np.stack([raw[:, o:o + 4].copy().view('<f4')[:, 0]
+                        for o in (offsets['x'], offsets['y'], offsets['z'])], axis=1)
+    return pts[np.isfinite(pts).all(axis=1)]
+
+
+class JointPicker:
+    """Pick named joints out of JointState messages, in any order, extra joints ignored."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.names = tuple(names)
+        self._cache_key: tuple[str, ...] | None = None
+        self._index: np.ndarray | None = None
+
+    def positions(self, msg: JointState) -> np.ndarray:
+        """Positions of the picked joints; MessageError if one is missing or not finite."""
+        key = tuple(msg.name)
+        if key != self._cache_key:
+            lookup = {n: i for i, n in enumerate(key)}
+            missing = [n for n in self.names if n not in lookup]
+            if missing:
+                raise MessageError(f'joint_states lacks joints {missing}')
+            self._index = np.array([lookup[n] for n in self.names], dtype=int)
+            self._cache_key = key
+        pos = np.asarray(msg.position, dtype=float)
+        if pos.shape[0] != len(key):
+            raise MessageError(f'{len(key)} names but {pos.shape[0]} positions')
+        out = pos[self._index]
+        if not np.isfinite(out).all():
+            raise MessageError('non-finite joint positions')
+        return out
+
+
+def joint_state(names: Sequence[str], positions: np.ndarray, stamp: Time,
+                velocities: np.ndarray | None = None) -> JointState:
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(names)
+    msg.position = [float(v) for v in positions]
+    if velocities is not None:
+        msg.velocity = [float(v) for v in velocities]
+    return msg

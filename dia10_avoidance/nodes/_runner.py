@@ -1,0 +1,55 @@
+"""The Jazzy ``main()`` idiom shared by every node executable.
+
+``rclpy.init``, build the node, spin until Ctrl-C (SIGINT) or SIGTERM, then destroy the node
+and ``rclpy.try_shutdown()``. A configuration error stops the node at start-up with exit
+code 2 and a message naming the parameter and what is allowed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from ..core.params import ConfigError
+
+EXIT_CONFIG = 2
+
+
+def run(factory: Callable[[], Node], args: Sequence[str] | None = None,
+        threads: int = 1) -> int:
+    """Run the node built by ``factory`` until shutdown; returns the process exit code."""
+    argv = list(sys.argv if args is None else args)
+    if any(a in ('-h', '--help') for a in argv[1:]) and '--ros-args' not in argv:
+        doc = (sys.modules[factory.__module__].__doc__ or '').strip()
+        print(doc or 'A dia10_avoidance node.')
+        print('\nusage: <node> [--ros-args --params-file config/dia10.yaml '
+              '[-p name:=value] [-r from:=to]]')
+        return 0
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        if threads > 1:
+            executor = MultiThreadedExecutor(num_threads=threads)
+            executor.add_node(node)
+            executor.spin()
+        else:
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f'[FATAL] configuration error: {exc}', file=sys.stderr, flush=True)
+        code = EXIT_CONFIG
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

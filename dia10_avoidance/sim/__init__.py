@@ -1,0 +1,1 @@
+"""Simulation: the simulated arm, the simulated Kinect (ray casting), people, scenarios."""

@@ -1,0 +1,1 @@
+"""Command-line tools: bringup, bags, experiments, scenarios, benchmarks."""

@@ -1,0 +1,44 @@
+"""Shared fixtures: the robot model, the shipped profile, and the ROS test harness."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+# Every rclpy context of the test process and every node process it starts discovers only
+# on this machine; each test picks its own ROS_DOMAIN_ID (see ros_harness.py).
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.pop('ROS_STATIC_PEERS', None)
+
+ROOT = Path(__file__).resolve().parents[1]
+PROFILE = ROOT / 'config' / 'dia10.yaml'
+
+
+@pytest.fixture(scope='session')
+def profile():
+    from dia10_avoidance.core.config import load_profile
+
+    return load_profile(PROFILE)
+
+
+@pytest.fixture(scope='session')
+def robot(profile):
+    from dia10_avoidance.core.config import urdf_xml
+    from dia10_avoidance.core.kinematics import RobotModel
+
+    return RobotModel.from_urdf_string(urdf_xml(profile.robot), profile.robot.controlled_joints,
+                                       profile.robot.tool_frame, profile.robot.base_frame)
+
+
+@pytest.fixture
+def ros(tmp_path):
+    """A ROS harness on a fresh domain: start node processes, subscribe, publish, wait."""
+    from ros_harness import RosHarness
+
+    harness = RosHarness(tmp_path)
+    try:
+        yield harness
+    finally:
+        harness.close()
