@@ -59,3 +59,16 @@ cloud_filter:
 mock_robot:
   ros__parameters:
     rate_hz: 500.0               # Hz
+
+bag_player:
+  ros__parameters:
+    bag: ''                      # rosbag2 directory or .mcap/.db3 file: set it to replay
+    rate: 1.0                    # playback speed factor
+    loop: false
+    publish_clock: false         # /clock for nodes with use_sim_time
+
+# dia10-bringup (not a node): the nodes `dia10-bringup <profile>` starts from this file.
+bringup:
+  ros__parameters:
+    nodes: [mock_robot]
+    shutdown_timeout: 10.0       # s, SIGINT grace before SIGTERM, then SIGKILL

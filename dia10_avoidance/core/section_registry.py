@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from .bag_config import BagPlayerConfig
+from .bringup_config import BringupConfig
 from .controller_config import ControllerConfig
 from .io_config import MockRobotConfig
 from .perception_config import CloudFilterConfig, DepthIngestConfig
@@ -11,4 +13,6 @@ SECTIONS: dict[str, type] = {
     'depth_ingest': DepthIngestConfig,
     'cloud_filter': CloudFilterConfig,
     'mock_robot': MockRobotConfig,
+    'bag_player': BagPlayerConfig,
+    'bringup': BringupConfig,  # dia10-bringup, not a node: which nodes a profile starts
 }
