@@ -2,7 +2,8 @@
 
 ``rclpy.init``, build the node, spin until Ctrl-C (SIGINT) or SIGTERM, then destroy the node
 and ``rclpy.try_shutdown()``. A configuration error stops the node at start-up with exit
-code 2 and a message naming the parameter and what is allowed.
+code 2 and a message naming the parameter and what is allowed. A node that sets an
+``exit_code`` attribute (e.g. 1 after a failure found while running) exits with it.
 """
 
 from __future__ import annotations
@@ -50,6 +51,8 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None,
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+            if code == 0:  # a node may report a failure found after start-up
+                code = int(getattr(node, 'exit_code', 0) or 0)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
