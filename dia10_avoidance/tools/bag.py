@@ -21,6 +21,7 @@ import argparse
 from collections.abc import Sequence
 import json
 from pathlib import Path
+import shutil
 import signal
 import sys
 import time
@@ -248,6 +249,7 @@ def cmd_record(args: argparse.Namespace) -> int:
         started = time.monotonic()
         end = started + args.duration if args.duration > 0 else float('inf')
         next_discovery = started + 0.5
+        next_progress, reported = started + args.progress_period, 0
         while not stop['reason']:
             now = time.monotonic()
             if now >= end:
@@ -256,6 +258,11 @@ def cmd_record(args: argparse.Namespace) -> int:
             if now >= next_discovery:
                 discover()
                 next_discovery = now + 0.5
+            if now >= next_progress:
+                next_progress = now + args.progress_period
+                if total['n'] != reported:
+                    reported = total['n']
+                    _log(f'{reported} messages recorded')
             executor.spin_once(timeout_sec=min(0.1, max(0.0, end - now)))
     except BagError:
         code = 1
@@ -264,6 +271,8 @@ def cmd_record(args: argparse.Namespace) -> int:
         for sub in subscriptions.values():
             node.destroy_subscription(sub)
         writer.close()
+        if code and not any(writer.counts.values()):
+            shutil.rmtree(output, ignore_errors=True)  # nothing recorded: leave no bag
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
@@ -317,6 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='how long to wait for the named topics before recording starts '
                    '(s, default 10); later ones are added when they appear')
     p.add_argument('--qos-depth', type=int, default=100, help='subscription queue depth')
+    p.add_argument('--progress-period', type=float, default=5.0,
+                   help='print the message count this often while it grows (s, default 5)')
     p.add_argument('--ros-args', nargs=argparse.REMAINDER, default=[],
                    help='ROS arguments for the recorder node (e.g. -r __ns:=/cell)')
     p.set_defaults(func=cmd_record)
@@ -359,7 +370,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == 'convert-tum' and not args.output:
         args.output = str(Path(args.folder).resolve().name + '_bag')
-    for name in ('duration', 'discovery_timeout'):
+    for name in ('duration', 'discovery_timeout', 'progress_period'):
         if getattr(args, name, 0.0) < 0:
             print(f'dia10-bag: --{name.replace("_", "-")} must not be negative',
                   file=sys.stderr)
