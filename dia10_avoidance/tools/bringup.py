@@ -1,0 +1,273 @@
+"""dia10-bringup: start the nodes a profile names, as a launch file would, and stop them cleanly.
+
+  dia10-bringup PROFILE           start every node of the profile's ``bringup`` section
+  dia10-bringup PROFILE --list    show the commands it would run, and exit
+  dia10-bringup --list            the profiles in config/ and the nodes each one starts
+
+PROFILE is a profile name (``dia10`` for config/dia10.yaml), a path or a package:// URI. The
+profile is validated first (every section, as the nodes will); a node named in ``bringup``
+that is not installed stops bringup before anything starts. Each node runs as its own
+process, ``python -m dia10_avoidance.nodes.<node> --ros-args --params-file PROFILE`` plus
+the section's namespace and remapping rules, and every line it prints is shown prefixed
+with ``[node]``.
+
+Bringup stops every node on Ctrl-C (SIGINT) or SIGTERM, and as soon as one node exits on
+its own: SIGINT, then SIGTERM and SIGKILL after ``shutdown_timeout`` each. The exit code is
+0 when every node ended with 0, 1 when one failed (the report names it), 2 for a bad
+profile or a node that is not installed. The last stdout line is a JSON summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+import contextlib
+import importlib.util
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+from ..core.bringup_config import BringupConfig, NodeLaunch
+from ..core.config import load_profile
+from ..core.params import ConfigError
+from ..core.resources import resolve, share_dir
+
+PACKAGE = 'dia10_avoidance'
+EXIT_FAILED = 1
+EXIT_CONFIG = 2
+_COLOURS = ('36', '33', '35', '32', '34', '31')
+
+
+def profile_path(name: str) -> Path:
+    """A profile name (``dia10``), file path or package:// URI -> the profile file."""
+    candidates = [name]
+    if not name.endswith(('.yaml', '.yml')) and '/' not in name:
+        candidates.insert(0, f'package://{PACKAGE}/config/{name}.yaml')
+    errors = []
+    for candidate in candidates:
+        try:
+            return resolve(candidate).resolve()
+        except FileNotFoundError as exc:
+            errors.append(str(exc))
+    raise ConfigError('PROFILE', name, 'a profile name of config/, a path or a '
+                      'package:// URI (' + '; '.join(errors) + ')')
+
+
+def installed_nodes() -> list[str]:
+    """Node executables of this package (modules of nodes/ with a main())."""
+    folder = Path(__file__).resolve().parents[1] / 'nodes'
+    return sorted(p.stem for p in folder.glob('*.py')
+                  if not p.name.startswith('_') and 'def main(' in p.read_text('utf-8'))
+
+
+def check_installed(launches: Sequence[NodeLaunch]) -> None:
+    """ConfigError naming every node of ``launches`` that this package does not provide."""
+    missing = [n.executable for n in launches
+               if importlib.util.find_spec(f'{PACKAGE}.nodes.{n.executable}') is None]
+    if missing:
+        raise ConfigError('bringup.nodes', [n.executable for n in launches],
+                          f'nodes of this package; not installed: {", ".join(missing)} '
+                          f'(installed: {", ".join(installed_nodes())})')
+
+
+def bringup_section(path: Path) -> BringupConfig:
+    """The validated bringup section of a profile (the whole profile is validated too)."""
+    profile = load_profile(path)
+    section = profile.sections.get('bringup')
+    if section is None:
+        raise ConfigError('bringup', '<missing>', f'a bringup section in {path} naming the '
+                          'nodes to start (bringup: ros__parameters: nodes: [...])')
+    return section
+
+
+def command(launch: NodeLaunch, path: Path) -> list[str]:
+    return [sys.executable, '-m', f'{PACKAGE}.nodes.{launch.executable}', '--ros-args',
+            '--params-file', str(path), *launch.ros_args]
+
+
+class Child:
+    """One node process whose output is copied to ours, each line prefixed with its name."""
+
+    def __init__(self, launch: NodeLaunch, argv: list[str], width: int, colour: str | None,
+                 lock: threading.Lock) -> None:
+        self.name = launch.name
+        env = dict(os.environ)
+        env.setdefault('PYTHONUNBUFFERED', '1')
+        env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+        tag = f'[{self.name}]'.ljust(width + 2)
+        self.prefix = f'\033[{colour}m{tag}\033[0m ' if colour else f'{tag} '
+        self._lock = lock
+        self._reader = threading.Thread(target=self._copy, name=f'log-{self.name}',
+                                        daemon=True)
+        self._reader.start()
+
+    def _copy(self) -> None:
+        assert self.proc.stdout is not None
+        for raw in iter(self.proc.stdout.readline, b''):
+            line = raw.decode('utf-8', errors='replace').rstrip('\n')
+            with self._lock:
+                sys.stdout.write(self.prefix + line + '\n')
+                sys.stdout.flush()
+        self.proc.stdout.close()
+
+    def poll(self) -> int | None:
+        return self.proc.poll()
+
+    def signal(self, sig: int) -> None:
+        if self.proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.proc.pid, sig)
+
+    def finish_output(self) -> None:
+        self._reader.join(timeout=2.0)
+
+
+class Bringup:
+    """Starts the nodes, watches them, and stops them all (the launch-file part)."""
+
+    def __init__(self, path: Path, config: BringupConfig, colour: bool = False) -> None:
+        self.path = path
+        self.config = config
+        self.colour = colour
+        self.children: list[Child] = []
+        self.lock = threading.Lock()
+        self.stop_reason = ''
+        self._wake = threading.Event()
+
+    def say(self, text: str) -> None:
+        with self.lock:
+            print(f'[bringup] {text}', flush=True)
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        if not self.stop_reason:
+            self.stop_reason = signal.Signals(signum).name
+        self._wake.set()
+
+    def run(self) -> int:
+        previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT,
+                                                                   signal.SIGTERM)}
+        try:
+            launches = self.config.launches()
+            width = max(len(n.name) for n in launches)
+            for k, launch in enumerate(launches):
+                if self.stop_reason:
+                    break
+                argv = command(launch, self.path)
+                colour = _COLOURS[k % len(_COLOURS)] if self.colour else None
+                child = Child(launch, argv, width, colour, self.lock)
+                self.children.append(child)
+                self.say(f'started {launch.name} (pid {child.proc.pid}): {" ".join(argv[1:])}')
+            self._watch()
+        finally:
+            self._stop_all()
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+        return self._report()
+
+    def _watch(self) -> None:
+        while not self.stop_reason:
+            for child in self.children:
+                code = child.poll()
+                if code is not None:
+                    self.stop_reason = f'{child.name} exited with code {code}'
+                    break
+            else:
+                self._wake.wait(0.05)
+
+    def _stop_all(self) -> None:
+        running = [c for c in self.children if c.poll() is None]
+        if running:
+            self.say(f'stopping {", ".join(c.name for c in running)} '
+                     f'({self.stop_reason or "shutdown"})')
+        timeout = self.config.shutdown_timeout
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            running = [c for c in self.children if c.poll() is None]
+            if not running:
+                break
+            if sig != signal.SIGINT:
+                self.say(f'{", ".join(c.name for c in running)} still running: '
+                         f'sending {signal.Signals(sig).name}')
+            for child in running:
+                child.signal(sig)
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and any(c.poll() is None for c in running):
+                time.sleep(0.02)
+        for child in self.children:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                child.proc.wait(timeout=5.0)
+            child.finish_output()
+
+    def _report(self) -> int:
+        results = {c.name: c.proc.returncode for c in self.children}
+        failed = {n: c for n, c in results.items() if c != 0}
+        for name, code in results.items():
+            self.say(f'{name}: exit code {code}'
+                     + (f' (signal {signal.Signals(-code).name})' if code and code < 0 else ''))
+        if failed:
+            self.say('FAILED: ' + ', '.join(f'{n} ({c})' for n, c in failed.items()))
+        print(json.dumps({'profile': str(self.path), 'stopped_by': self.stop_reason,
+                          'exit_codes': results, 'failed': sorted(failed),
+                          'ok': not failed}, sort_keys=True), flush=True)
+        return EXIT_FAILED if failed else 0
+
+
+def list_profiles() -> int:
+    folder = share_dir() / 'config'
+    rows = []
+    for path in sorted(folder.glob('*.yaml')):
+        try:
+            nodes = ', '.join(name if name == exe else f'{name}={exe}'
+                              for name, exe in bringup_section(path).entries())
+        except ConfigError as exc:
+            nodes = f'(not startable: {exc})'
+        rows.append((path.stem, nodes))
+    width = max([len(r[0]) for r in rows] or [0])
+    print(f'profiles in {folder}:')
+    for name, nodes in rows:
+        print(f'  {name:<{width}}  {nodes}')
+    print(f'installed nodes: {", ".join(installed_nodes())}')
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog='dia10-bringup', description=__doc__.split('\n\n')[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog='\n\n'.join(__doc__.split('\n\n')[1:]))
+    parser.add_argument('profile', nargs='?', help='profile name, path or package:// URI')
+    parser.add_argument('--list', action='store_true',
+                        help='list profiles (or, with PROFILE, the commands) and exit')
+    parser.add_argument('--colour', choices=('auto', 'always', 'never'), default='auto',
+                        help='colour the [node] prefixes (auto: when stdout is a terminal)')
+    args = parser.parse_args(argv)
+    if args.profile is None:
+        if args.list:
+            return list_profiles()
+        parser.error('a PROFILE is needed (see --list)')
+    try:
+        path = profile_path(args.profile)
+        config = bringup_section(path)
+        launches = config.launches()
+        check_installed(launches)
+    except ConfigError as exc:
+        print(f'[bringup] error: {exc}', file=sys.stderr, flush=True)
+        return EXIT_CONFIG
+    if args.list:
+        print(f'profile {path} starts:')
+        for launch in launches:
+            print(f'  {launch.name}: {" ".join(command(launch, path))}')
+        return 0
+    colour = args.colour == 'always' or (args.colour == 'auto' and sys.stdout.isatty())
+    return Bringup(path, config, colour).run()
+
+
+if __name__ == '__main__':
+    sys.exit(main())
