@@ -9,7 +9,10 @@ runner, so the three share one behaviour:
   at a limit the velocity component pushing outward is zeroed;
 - watchdog: when no valid command has arrived for ``watchdog_timeout`` seconds (3 cycles
   by default), the arm ramps every joint to rest at ``max_deceleration`` rad/s^2, as a real
-  controller does on a communication loss. A new valid command resumes tracking.
+  controller does on a communication loss. A new valid command resumes tracking;
+- optional drive dynamics: with a finite ``max_acceleration`` the velocity follows the
+  command at most that fast (rad/s^2, speeding up and slowing down alike), as a servo
+  drive does; the default (infinite) follows it at once (the kinematic model of eq. 1).
 
 Time is an argument (seconds, any monotonic origin); nothing here reads a clock.
 """
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import enum
+import math
 
 import numpy as np
 
@@ -38,6 +42,7 @@ class DriveLimits:
     max_velocity: np.ndarray  # rad/s
     max_deceleration: float  # rad/s^2, used by the watchdog ramp
     watchdog_timeout: float  # s
+    max_acceleration: float = math.inf  # rad/s^2, |dv/dt| while tracking; inf: immediate
 
 
 class JointIntegrator:
@@ -56,6 +61,19 @@ class JointIntegrator:
     @property
     def n(self) -> int:
         return self.theta.shape[0]
+
+    @property
+    def at_rest(self) -> bool:
+        return not self.velocity.any()
+
+    @property
+    def at_limit(self) -> bool:
+        """True when a joint sits on a position limit."""
+        return bool(((self.theta <= self.limits.lower) | (self.theta >= self.limits.upper)).any())
+
+    def rest_time(self, deceleration: float) -> float:
+        """Seconds to bring the fastest joint to rest at ``deceleration`` rad/s^2."""
+        return float(np.abs(self.velocity).max(initial=0.0)) / deceleration
 
     def command(self, u: np.ndarray, t: float) -> bool:
         """Accept a velocity command at time ``t``; False (and counted) if it is invalid."""
@@ -85,6 +103,9 @@ class JointIntegrator:
             self.velocity = np.sign(self.velocity) * np.maximum(np.abs(self.velocity) - dv, 0.0)
             if not self.velocity.any():
                 self.state = DriveState.STOPPED
+        elif math.isfinite(self.limits.max_acceleration):
+            dv = self.limits.max_acceleration * dt
+            self.velocity = self.velocity + np.clip(target - self.velocity, -dv, dv)
         else:
             self.velocity = target.copy()
         theta = self.theta + self.velocity * dt
