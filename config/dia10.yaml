@@ -59,6 +59,36 @@ cloud_filter:
 mock_robot:
   ros__parameters:
     rate_hz: 500.0               # Hz
+    watchdog_cycles: 3           # cycles without a valid command, then ramp to rest
+    max_deceleration: 5.0        # rad/s^2, watchdog ramp
+
+# The HSC UDP link (docs/hsc_protocol.md). Both ends on loopback by default; for the real
+# NX100 set robot_address/robot_port. HMAC: set key_file or key_env (never the key itself).
+hsc_bridge:
+  ros__parameters:
+    rate_hz: 500.0               # Hz, one command packet per cycle
+    local_address: 127.0.0.1
+    local_port: 50050
+    robot_address: 127.0.0.1     # state packets from any other endpoint are rejected
+    robot_port: 50051
+    command_timeout: 0.010       # s, older controller commands become zero velocity
+    robot_timeout: 0.050         # s, robot silence beyond this is a fault
+    key_file: ''
+    key_env: ''
+
+mock_nx100:
+  ros__parameters:
+    rate_hz: 500.0               # Hz
+    bind_address: 127.0.0.1
+    bind_port: 50051
+    peer_address: 127.0.0.1      # the bound host: commands from elsewhere are rejected
+    peer_port: 50050
+    watchdog_cycles: 3           # cycles without a valid command, then ramp to rest
+    max_deceleration: 5.0        # rad/s^2, watchdog ramp
+    max_acceleration: 20.0       # rad/s^2, velocity change while tracking
+    key_file: ''
+    key_env: ''
+
 
 bag_player:
   ros__parameters:

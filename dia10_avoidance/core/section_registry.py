@@ -5,7 +5,7 @@ from __future__ import annotations
 from .bag_config import BagPlayerConfig
 from .bringup_config import BringupConfig
 from .controller_config import ControllerConfig
-from .io_config import MockRobotConfig
+from .io_config import HscBridgeConfig, MockNx100Config, MockRobotConfig
 from .perception_config import CloudFilterConfig, DepthIngestConfig
 
 SECTIONS: dict[str, type] = {
@@ -13,6 +13,8 @@ SECTIONS: dict[str, type] = {
     'depth_ingest': DepthIngestConfig,
     'cloud_filter': CloudFilterConfig,
     'mock_robot': MockRobotConfig,
+    'hsc_bridge': HscBridgeConfig,
+    'mock_nx100': MockNx100Config,
     'bag_player': BagPlayerConfig,
     'bringup': BringupConfig,  # dia10-bringup, not a node: which nodes a profile starts
 }

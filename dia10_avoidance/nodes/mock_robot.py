@@ -6,7 +6,8 @@ deadlines with joint position and velocity limits from the URDF, and publishes
 sensor_msgs/JointState for every robot joint (the uncontrolled ones held at their start
 positions). Watchdog: after ``watchdog_cycles`` cycles without a valid command the arm
 ramps to rest at ``max_deceleration``. A command of the wrong length or with a non-finite
-value is dropped with a throttled warning.
+value is dropped with a throttled warning and counted in /diagnostics
+(diagnostic_msgs/DiagnosticArray, every ``diagnostics_period``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import threading
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -24,6 +26,7 @@ from ..core.io_config import MockRobotConfig
 from ..core.joint_integrator import DriveLimits, JointIntegrator
 from ..core.kinematics import RobotModel
 from ..core.params import ConfigError
+from ._io_support import diagnostic_array, diagnostic_status
 from ._messages import joint_state
 from ._params import declare_config
 from ._realtime import PeriodicThread
@@ -40,7 +43,8 @@ class MockRobot(Node):
         start = np.array(cfg.initial_positions or robot_cfg.start_configuration, dtype=float)
         if start.shape[0] != len(robot_cfg.joints):
             raise ConfigError('initial_positions', list(cfg.initial_positions),
-                              f'empty or one value per robot joint ({len(robot_cfg.joints)})')
+                              f'empty or one value per robot joint ({len(robot_cfg.joints)})',
+                              'mock_robot')
         self.names = list(robot_cfg.joints)
         self.positions = start
         self.ctrl_index = np.array([self.names.index(j) for j in robot_cfg.controlled_joints])
@@ -54,7 +58,10 @@ class MockRobot(Node):
         self.drive = JointIntegrator(start[self.ctrl_index], limits)
         self._lock = threading.Lock()
         self._pending: tuple[np.ndarray, float] | None = None
+        self.dropped = 0
+        self._next_diag = 0.0
         self.pub = self.create_publisher(JointState, cfg.joint_states_topic, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Float64MultiArray, cfg.command_topic, self._on_command, 10)
         self.loop = PeriodicThread(dt, self._cycle, name='mock_robot', on_error=self._on_error)
         self._last = None
@@ -67,7 +74,8 @@ class MockRobot(Node):
     def _on_command(self, msg: Float64MultiArray) -> None:
         u = np.asarray(msg.data, dtype=float)
         if u.shape != (self.drive.n,) or not np.isfinite(u).all():
-            self.drive.rejected += 1
+            with self._lock:
+                self.dropped += 1
             self.get_logger().warning(
                 f'dropped a command with {u.shape[0]} values (expected {self.drive.n} finite)',
                 throttle_duration_sec=1.0)
@@ -88,8 +96,26 @@ class MockRobot(Node):
         velocities[self.ctrl_index] = self.drive.velocity
         self.pub.publish(joint_state(self.names, self.positions,
                                      self.get_clock().now().to_msg(), velocities))
+        if now >= self._next_diag:
+            self._next_diag = now + self.cfg.diagnostics_period
+            self.diag_pub.publish(diagnostic_array(self, self._status()))
+
+    def _status(self):
+        with self._lock:
+            dropped = self.dropped
+        drive = self.drive
+        ramping = drive.state.name in ('RAMPING', 'STOPPED')
+        values = {'commands.accepted': drive.accepted, 'commands.dropped': dropped,
+                  'drive.state': drive.state.name,
+                  'drive.max_speed': float(np.abs(drive.velocity).max(initial=0.0))}
+        values.update({f'loop.{k}': v for k, v in self.loop.stats.summary().items()})
+        return diagnostic_status('mock_robot: drive', 'mock_robot', int(ramping),
+                                 'watchdog: no valid command' if ramping
+                                 else drive.state.name.lower(), values)
 
     def _on_error(self, exc: BaseException) -> None:
+        if not self.context.ok():  # shutting down: the middleware is already gone
+            return
         self.get_logger().error(f'cycle failed: {exc!r}', throttle_duration_sec=1.0)
 
     def close(self) -> None:

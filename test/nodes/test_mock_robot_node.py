@@ -1,7 +1,9 @@
-"""mock_robot as a real process over Fast DDS: start pose, tracking, watchdog, bad input."""
+"""mock_robot as a real process over Fast DDS: start pose, tracking, watchdog, bad input
+(dropped and counted in /diagnostics)."""
 
 from __future__ import annotations
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -46,8 +48,10 @@ def test_tracks_a_velocity_command_then_ramps_to_rest_when_it_stops(ros):
 
 def test_malformed_commands_are_dropped_and_the_node_keeps_running(ros):
     states = ros.subscribe(JointState, 'joint_states')
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics')
     pub = ros.publisher(Float64MultiArray, CMD)
-    proc = ros.start('mock_robot')
+    proc = ros.start('mock_robot', params_file=ros.profile(
+        {'mock_robot': {'diagnostics_period': 0.2}}))
     first = states.wait(timeout=30.0, what='joint_states')
     ros.wait_for_subscribers(pub)
     for data in ([1.0] * 3, [float('nan')] * 8, [float('inf')] + [0.0] * 7):
@@ -57,6 +61,10 @@ def test_malformed_commands_are_dropped_and_the_node_keeps_running(ros):
     np.testing.assert_allclose(states.last.position, first.position, atol=1e-12)
     assert proc.alive()
     assert 'dropped a command' in proc.output()
+    counted = diag.wait(lambda m: any(
+        s.name == 'mock_robot: drive' and {kv.key: kv.value for kv in s.values}
+        .get('commands.dropped') == '3' for s in m.status), timeout=10.0, what='3 dropped')
+    assert counted.status[0].level == DiagnosticStatus.OK
 
 
 def test_bad_parameter_stops_the_node_with_a_message_naming_it(ros):

@@ -1,0 +1,98 @@
+"""Sockets, a receive thread and diagnostics messages for the robot I/O nodes (no maths).
+
+UDP sockets bind to the configured address and port (the shipped profile keeps both ends
+on 127.0.0.1). The receive thread blocks in ``recvfrom`` and stamps each datagram with the
+monotonic clock at arrival, so round trips are not quantised by a control cycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+import socket
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+
+MAX_DATAGRAM = 2048
+RECEIVE_BUFFER = 1 << 20
+
+
+def open_udp(address: str, port: int) -> socket.socket:
+    """A UDP socket bound to (address, port); OSError (e.g. port in use) propagates."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER)
+        sock.bind((address, port))
+        sock.settimeout(0.1)
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
+class DatagramReceiver:
+    """Calls ``handler(data, (address, port), t_monotonic)`` for every datagram received."""
+
+    def __init__(self, sock: socket.socket, handler: Callable[[bytes, tuple, float], None],
+                 name: str, on_error: Callable[[BaseException], None] | None = None) -> None:
+        self.sock = sock
+        self.handler = handler
+        self.on_error = on_error
+        self.errors = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            except TimeoutError:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                time.sleep(0.01)  # e.g. ICMP errors reported on the socket: keep going
+                continue
+            t = time.monotonic()
+            try:
+                self.handler(data, addr, t)
+            except Exception as exc:  # one bad datagram must not end the thread
+                if self._stop.is_set():
+                    return
+                self.errors += 1
+                if self.on_error is not None:
+                    self.on_error(exc)
+
+
+def _text(value: object) -> str:
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(value)
+
+
+def diagnostic_status(name: str, hardware_id: str, level: int, message: str,
+                      values: Mapping[str, object]) -> DiagnosticStatus:
+    return DiagnosticStatus(
+        level=bytes([int(level)]), name=name, message=message, hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()])
+
+
+def diagnostic_array(node: Node, *statuses: DiagnosticStatus) -> DiagnosticArray:
+    msg = DiagnosticArray(status=list(statuses))
+    msg.header.stamp = node.get_clock().now().to_msg()
+    return msg
+
+
+def values_of(status: DiagnosticStatus) -> dict[str, str]:
+    """The key-value pairs of a status as a dict."""
+    return {kv.key: kv.value for kv in status.values}

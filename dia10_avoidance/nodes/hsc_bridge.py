@@ -1,0 +1,189 @@
+"""hsc_bridge: the controller's joint velocities to the NX100 HSC over UDP, and back.
+
+Subscribes the joint velocity command (std_msgs/Float64MultiArray, rad/s, in
+robot.controlled_joints order) and streams a command packet (docs/hsc_protocol.md) to the
+robot every cycle at ``rate_hz`` from its own thread on absolute deadlines. State packets,
+accepted only from ``robot_address``:``robot_port``, become sensor_msgs/JointState for every
+robot joint (the uncontrolled ones at robot.start_configuration), as mock_robot publishes
+them, so the controller cannot tell the two apart.
+
+Safety: a command older than ``command_timeout`` is replaced by zero velocity and reported;
+a command with the wrong length or a non-finite value is refused; values are clamped to the
+URDF velocity limits; the ``hsc/hold`` service (std_srvs/SetBool) holds the arm at zero
+velocity. Robot silence beyond ``robot_timeout`` is an ERROR on ``hsc/status``
+(diagnostic_msgs/DiagnosticStatus) and in /diagnostics (round trip, loss, late, stale,
+duplicate and rejected packets by reason). A robot restart (new session) or a sequence
+reset is resynchronised and reported. With ``key_file`` or ``key_env`` set, every packet is
+authenticated with HMAC-SHA256 and unauthenticated ones are rejected.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool
+
+from ..core.config import urdf_xml
+from ..core.hsc_host import HostLimits, HscHost, Level
+from ..core.hsc_protocol import HscCodec, StatePacket, load_key, new_session
+from ..core.io_config import HscBridgeConfig
+from ..core.kinematics import RobotModel
+from ..core.params import ConfigError
+from ._io_support import DatagramReceiver, diagnostic_array, diagnostic_status, open_udp
+from ._messages import joint_state
+from ._params import declare_config
+from ._realtime import PeriodicThread
+from ._runner import run
+
+
+class HscBridge(Node):
+    def __init__(self) -> None:
+        super().__init__('hsc_bridge')
+        robot_cfg, cfg = declare_config(self, HscBridgeConfig)
+        self.cfg: HscBridgeConfig = cfg
+        key = load_key(cfg.key_file, cfg.key_env, section='hsc_bridge')
+        model = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
+                                            robot_cfg.tool_frame, robot_cfg.base_frame)
+        self.names = list(robot_cfg.joints)
+        self.positions = np.array(robot_cfg.start_configuration, dtype=float)
+        self.ctrl_index = np.array([self.names.index(j) for j in robot_cfg.controlled_joints])
+        codec = HscCodec(len(robot_cfg.controlled_joints), key)
+        limits = HostLimits(cfg.command_timeout, cfg.robot_timeout, cfg.late_after,
+                            cfg.resync_after_stale, cfg.stats_window)
+        self.robot_addr = (cfg.robot_address, cfg.robot_port)
+        self.host = HscHost(codec, model.theta_velocity_limits, self.robot_addr,
+                            new_session(os.urandom(4)), limits, time.monotonic())
+        self._lock = threading.Lock()
+        try:
+            self.sock = open_udp(cfg.local_address, cfg.local_port)
+        except OSError as exc:
+            raise ConfigError('local_port', cfg.local_port,
+                              f'a free port on {cfg.local_address} ({exc.strerror})',
+                              'hsc_bridge') from None
+        self.pub = self.create_publisher(JointState, cfg.joint_states_topic, 10)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.status_pub = self.create_publisher(DiagnosticStatus, cfg.status_topic, latched)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Float64MultiArray, cfg.command_topic, self._on_command, 10)
+        self.create_service(SetBool, cfg.hold_service, self._on_hold)
+        self._status: tuple[Level, str] | None = None
+        self._next_status = 0.0
+        self._next_diag = 0.0
+        self._last_event = ''
+        self.receiver = DatagramReceiver(self.sock, self._on_datagram, 'hsc_bridge_rx',
+                                         self._on_error)
+        self.loop = PeriodicThread(1.0 / cfg.rate_hz, self._cycle, name='hsc_bridge_tx',
+                                   realtime_priority=cfg.realtime_priority,
+                                   on_error=self._on_error)
+        self.context.on_shutdown(self.close)
+        self.receiver.start()
+        self.loop.start()
+        self.get_logger().info(
+            f'streaming {codec.n} joint velocities from {cfg.local_address}:{cfg.local_port} '
+            f'to {cfg.robot_address}:{cfg.robot_port} at {cfg.rate_hz:g} Hz '
+            f'({"HMAC-SHA256" if key else "CRC-32"}, session {self.host.session:#010x})')
+
+    # ROS side -----------------------------------------------------------------------------
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        with self._lock:
+            reason = self.host.set_command(np.asarray(msg.data, dtype=float), time.monotonic())
+        if reason is not None:
+            self.get_logger().warning(
+                f'refused a command ({reason}): {len(msg.data)} values, expected '
+                f'{self.host.codec.n} finite', throttle_duration_sec=1.0)
+
+    def _on_hold(self, request: SetBool.Request, response: SetBool.Response):
+        with self._lock:
+            self.host.set_hold(bool(request.data), time.monotonic())
+        response.success = True
+        response.message = 'holding: zero velocity' if request.data else 'released'
+        return response
+
+    # UDP side -----------------------------------------------------------------------------
+    def _on_datagram(self, data: bytes, addr: tuple, t: float) -> None:
+        with self._lock:
+            state = self.host.receive(data, addr, t)
+        if state is not None:
+            self._publish_state(state)
+
+    def _publish_state(self, state: StatePacket) -> None:
+        self.positions[self.ctrl_index] = state.positions
+        velocities = np.zeros_like(self.positions)
+        velocities[self.ctrl_index] = state.velocities
+        self.pub.publish(joint_state(self.names, self.positions,
+                                     self.get_clock().now().to_msg(), velocities))
+
+    def _cycle(self, now: float) -> None:
+        with self._lock:
+            data = self.host.next_packet(now)
+        try:
+            self.sock.sendto(data, self.robot_addr)
+        except OSError as exc:
+            self.get_logger().error(f'send to {self.robot_addr} failed: {exc}',
+                                    throttle_duration_sec=1.0)
+        with self._lock:
+            self.host.check(now)
+            events = list(self.host.events)
+            self.host.events.clear()
+            status = self.host.status()
+        for event in events:
+            self._log(event.level, event.text)
+            self._last_event = event.text
+        if status != self._status or now >= self._next_status:
+            self._status = status
+            self._next_status = now + self.cfg.status_period
+            self.status_pub.publish(self._status_msg(status))
+        if now >= self._next_diag:
+            self._next_diag = now + self.cfg.diagnostics_period
+            self.diag_pub.publish(diagnostic_array(self, self._status_msg(status)))
+
+    def _log(self, level: Level, text: str) -> None:
+        # One call site per severity: rclpy refuses a call site whose severity changes.
+        if level == Level.ERROR:
+            self.get_logger().error(text)
+        elif level == Level.WARN:
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+
+    def _values(self) -> dict[str, object]:
+        with self._lock:
+            values: dict[str, object] = dict(self.host.counters())
+            age = self.host.command_age(time.monotonic())
+        values['command_age_ms'] = -1.0 if age is None else age * 1e3
+        values['last_event'] = self._last_event
+        loop = self.loop.stats.summary()
+        values.update({f'loop.{k}': v for k, v in loop.items()})
+        return values
+
+    def _status_msg(self, status: tuple[Level, str]) -> DiagnosticStatus:
+        return diagnostic_status('hsc_bridge: link', f'{self.robot_addr[0]}:{self.robot_addr[1]}',
+                                 int(status[0]), status[1], self._values())
+
+    def _on_error(self, exc: BaseException) -> None:
+        if not self.context.ok():  # shutting down: the middleware is already gone
+            return
+        self.get_logger().error(f'cycle failed: {exc!r}', throttle_duration_sec=1.0)
+
+    def close(self) -> None:
+        self.loop.stop()
+        self.receiver.stop()
+        with contextlib.suppress(OSError):
+            self.sock.close()
+
+
+def main(args=None) -> int:
+    return run(HscBridge, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,202 @@
+"""mock_nx100: the robot side of the HSC UDP link, as the NX100 would run it.
+
+Binds ``bind_address``:``bind_port`` and accepts command packets (docs/hsc_protocol.md) only
+from the bound host ``peer_address``:``peer_port``. Every cycle at ``rate_hz`` (own thread,
+absolute deadlines) it executes the newest valid command, integrates theta_dot = u (eq. 1)
+within the URDF position and velocity limits (velocity changes limited to
+``max_acceleration``), and sends a state packet echoing the executed command to the host.
+Its own watchdog: after ``watchdog_cycles`` cycles without a valid command it ramps to rest
+at ``max_deceleration``. Duplicate and stale commands are never executed; gaps are counted.
+
+Fault injection by parameter, on received commands (``command_faults.*``) and on sent
+states (``state_faults.*``): loss, corruption, reordering, duplication, delay and jitter,
+seeded; ``restart_after`` simulates a controller restart (silence, then a new session with
+the sequence from 0). /diagnostics carries every counter, the injected faults, and the last
+stop (time from the last live command to rest, on this node's clock).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import contextlib
+import os
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+from rclpy.node import Node
+
+from ..core.config import urdf_xml
+from ..core.fault_injection import FaultInjector
+from ..core.hsc_protocol import HscCodec, load_key, new_session
+from ..core.hsc_robot import HscRobot, StopEvent
+from ..core.io_config import MockNx100Config
+from ..core.joint_integrator import DriveLimits, JointIntegrator
+from ..core.kinematics import RobotModel
+from ..core.params import ConfigError
+from ._io_support import DatagramReceiver, diagnostic_array, diagnostic_status, open_udp
+from ._params import declare_config
+from ._realtime import PeriodicThread
+from ._runner import run
+
+
+class MockNx100(Node):
+    def __init__(self) -> None:
+        super().__init__('mock_nx100')
+        robot_cfg, cfg = declare_config(self, MockNx100Config)
+        self.cfg: MockNx100Config = cfg
+        key = load_key(cfg.key_file, cfg.key_env, section='mock_nx100')
+        model = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
+                                            robot_cfg.tool_frame, robot_cfg.base_frame)
+        start = np.array(cfg.initial_positions or robot_cfg.start_configuration, dtype=float)
+        if start.shape[0] != len(robot_cfg.joints):
+            raise ConfigError('initial_positions', list(cfg.initial_positions),
+                              f'empty or one value per robot joint ({len(robot_cfg.joints)})',
+                              'mock_nx100')
+        names = list(robot_cfg.joints)
+        ctrl = np.array([names.index(j) for j in robot_cfg.controlled_joints])
+        dt = 1.0 / cfg.rate_hz
+        self.limits = DriveLimits(
+            lower=model.theta_lower, upper=model.theta_upper,
+            max_velocity=model.theta_velocity_limits, max_deceleration=cfg.max_deceleration,
+            watchdog_timeout=cfg.watchdog_cycles * dt + 0.5 * dt,
+            max_acceleration=cfg.max_acceleration)
+        drive = JointIntegrator(start[ctrl], self.limits)
+        self.peer = (cfg.peer_address, cfg.peer_port)
+        self.robot = HscRobot(HscCodec(len(ctrl), key), drive, self.peer,
+                              new_session(os.urandom(4)))
+        self.command_faults = FaultInjector(cfg.command_faults)
+        self.state_faults = FaultInjector(cfg.state_faults)
+        try:
+            self.sock = open_udp(cfg.bind_address, cfg.bind_port)
+        except OSError as exc:
+            raise ConfigError('bind_port', cfg.bind_port,
+                              f'a free port on {cfg.bind_address} ({exc.strerror})',
+                              'mock_nx100') from None
+        self._inbox: deque[tuple[bytes, tuple, float]] = deque()
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.t_start = time.monotonic()
+        self.restarts = 0
+        self._down_until: float | None = None
+        self._restart_done = cfg.restart_after <= 0.0
+        self.send_errors = 0
+        self._reported_stops = 0
+        self._next_diag = 0.0
+        self._last: float | None = None
+        self.receiver = DatagramReceiver(
+            self.sock, lambda data, addr, t: self._inbox.append((data, addr, t)),
+            'mock_nx100_rx', self._on_error)
+        self.loop = PeriodicThread(dt, self._cycle, name='mock_nx100',
+                                   realtime_priority=cfg.realtime_priority,
+                                   on_error=self._on_error)
+        self.context.on_shutdown(self.close)
+        self.receiver.start()
+        self.loop.start()
+        faults = [name for name, inj in (('commands', self.command_faults),
+                                         ('states', self.state_faults)) if inj.active]
+        self.get_logger().info(
+            f'simulating the NX100 HSC on {cfg.bind_address}:{cfg.bind_port} for host '
+            f'{cfg.peer_address}:{cfg.peer_port}, {len(ctrl)} joints at {cfg.rate_hz:g} Hz '
+            f'({"HMAC-SHA256" if key else "CRC-32"}, session {self.robot.session:#010x}'
+            + (f', faults on {" and ".join(faults)}' if faults else '') + ')')
+
+    def _cycle(self, now: float) -> None:
+        if self._restarting(now):
+            return
+        while self._inbox:
+            data, addr, t = self._inbox.popleft()
+            self.command_faults.push(data, t, addr)
+        for data, addr, due in self.command_faults.pop_ready(now):
+            self.robot.receive(data, addr, due)
+        dt = self.loop.period if self._last is None else now - self._last
+        self._last = now
+        self.state_faults.push(self.robot.step(now, dt), now)
+        for data, _, _ in self.state_faults.pop_ready(now):
+            try:
+                self.sock.sendto(data, self.peer)
+            except OSError as exc:
+                self.send_errors += 1
+                self.get_logger().error(f'send to {self.peer} failed: {exc}',
+                                        throttle_duration_sec=1.0)
+        stops = self.robot.stops
+        if len(stops) > self._reported_stops:
+            self._reported_stops = len(stops)
+            self._log_stop(stops[-1])
+            self._next_diag = now  # publish the stop at once
+        if now >= self._next_diag:
+            self._next_diag = now + self.cfg.diagnostics_period
+            self.diag_pub.publish(diagnostic_array(self, self._status()))
+
+    def _restarting(self, now: float) -> bool:
+        """The simulated restart: silent for restart_downtime, then a new session."""
+        if not self._restart_done and now - self.t_start >= self.cfg.restart_after:
+            self._restart_done = True
+            self._down_until = now + self.cfg.restart_downtime
+            self.get_logger().warning(
+                f'simulated controller restart: silent for {self.cfg.restart_downtime:g} s')
+        if self._down_until is None:
+            return False
+        self._inbox.clear()  # a controller that is down reads nothing
+        if now < self._down_until:
+            return True
+        self._down_until = None
+        self.restarts += 1
+        self.robot.restart(new_session(os.urandom(4)))
+        self._last = None
+        self.get_logger().warning(f'restarted: session {self.robot.session:#010x}, '
+                                  'sequence from 0, at rest')
+        return False
+
+    def _log_stop(self, stop: StopEvent) -> None:
+        self.get_logger().info(
+            f'at rest ({stop.cause}) {stop.since_source * 1e3:.1f} ms after the last live '
+            f'command values, {stop.since_valid * 1e3:.1f} ms after the last valid command '
+            f'(peak {stop.peak_speed:.3f} rad/s)')
+
+    def _status(self):
+        robot = self.robot
+        values: dict[str, object] = dict(robot.counters())
+        for prefix, inj in (('command_faults', self.command_faults),
+                            ('state_faults', self.state_faults)):
+            values.update({f'{prefix}.{k}': v for k, v in inj.counts.as_dict().items()})
+        drive = robot.drive
+        values.update({
+            'session': f'{robot.session:#010x}', 'restarts': self.restarts,
+            'send_errors': self.send_errors, 'drive.state': drive.state.name,
+            'drive.max_speed': float(np.abs(drive.velocity).max(initial=0.0)),
+            'watchdog_ms': self.limits.watchdog_timeout * 1e3,
+            'max_deceleration': self.limits.max_deceleration,
+            'max_acceleration': self.limits.max_acceleration,
+            'stops': len(robot.stops)})
+        if robot.stops:
+            stop = robot.stops[-1]
+            values.update({'stop.cause': stop.cause, 'stop.t': stop.t,
+                           'stop.since_source_ms': stop.since_source * 1e3,
+                           'stop.since_valid_ms': stop.since_valid * 1e3,
+                           'stop.peak_speed': stop.peak_speed})
+        values.update({f'loop.{k}': v for k, v in self.loop.stats.summary().items()})
+        down = self._down_until is not None
+        level = 1 if down or drive.state.name in ('RAMPING', 'STOPPED') else 0
+        message = ('restarting' if down else
+                   'watchdog: no valid command' if level else drive.state.name.lower())
+        return diagnostic_status('mock_nx100: robot', f'{self.cfg.bind_address}:'
+                                 f'{self.cfg.bind_port}', level, message, values)
+
+    def _on_error(self, exc: BaseException) -> None:
+        if not self.context.ok():  # shutting down: the middleware is already gone
+            return
+        self.get_logger().error(f'cycle failed: {exc!r}', throttle_duration_sec=1.0)
+
+    def close(self) -> None:
+        self.loop.stop()
+        self.receiver.stop()
+        with contextlib.suppress(OSError):
+            self.sock.close()
+
+
+def main(args=None) -> int:
+    return run(MockNx100, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,392 @@
+"""hsc_bridge and mock_nx100 as real processes over UDP on 127.0.0.1 and Fast DDS: velocity
+tracking, the watchdogs, faults, forged packets, robot restarts, hold and clamping."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import math
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool
+
+from dia10_avoidance.core.hsc_protocol import HscCodec, StatePacket, new_session
+from dia10_avoidance.core.robot_config import DIA10_JOINTS, DIA10_START
+
+pytestmark = pytest.mark.ros
+CMD = 'forward_velocity_controller/commands'
+N = 8
+KEY = 'bridge-test-shared-key-0123456789'
+BRIDGE, ROBOT = 'hsc_bridge: link', 'mock_nx100: robot'
+# The torso's URDF velocity limit, 133 deg/s.
+TORSO_VMAX = math.radians(133)
+
+
+def free_ports(count: int) -> list[int]:
+    """Ports that were free on 127.0.0.1 a moment ago (the kernel picks them)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
+    try:
+        for s in socks:
+            s.bind(('127.0.0.1', 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def link_profile(ros, bridge: dict | None = None, nx: dict | None = None) -> tuple:
+    host_port, robot_port = free_ports(2)
+    path = ros.profile({
+        'hsc_bridge': {'local_port': host_port, 'robot_port': robot_port,
+                       'diagnostics_period': 0.2, **(bridge or {})},
+        'mock_nx100': {'bind_port': robot_port, 'peer_port': host_port,
+                       'diagnostics_period': 0.2, **(nx or {})}})
+    return path, host_port, robot_port
+
+
+def values(status: DiagnosticStatus) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def find(msg: DiagnosticArray, name: str) -> dict[str, str] | None:
+    for status in msg.status:
+        if status.name == name:
+            out = values(status)
+            out['_stamp'] = str(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+            return out
+    return None
+
+
+def wait_diag(diag, name: str, predicate: Callable[[dict], bool] = lambda v: True,
+              timeout: float = 20.0, what: str = '') -> dict[str, str]:
+    msg = diag.wait(lambda m: (v := find(m, name)) is not None and predicate(v), timeout,
+                    what or f'{name} diagnostics')
+    return find(msg, name)
+
+
+class Streamer(threading.Thread):
+    """Publishes ``fn(t)`` (t from the start, monotonic) at ``rate`` Hz on absolute
+    deadlines, recording what it sent and when."""
+
+    def __init__(self, pub, fn: Callable[[float], np.ndarray], rate: float = 500.0,
+                 duration: float = math.inf) -> None:
+        super().__init__(daemon=True)
+        self.pub, self.fn, self.period, self.duration = pub, fn, 1.0 / rate, duration
+        self.sent: list[tuple[float, np.ndarray]] = []
+        self.stop_event = threading.Event()
+        self.t0 = 0.0
+
+    def run(self) -> None:
+        self.t0 = time.monotonic()
+        k = 0
+        while not self.stop_event.is_set():
+            t = time.monotonic() - self.t0
+            if t > self.duration:
+                return
+            u = np.asarray(self.fn(t), dtype=float)
+            self.pub.publish(Float64MultiArray(data=u.tolist()))
+            self.sent.append((t, u))
+            k = max(k + 1, int(t / self.period) + 1)
+            delay = self.t0 + k * self.period - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+
+    def stop(self) -> None:
+        self.stop_event.set()
+        self.join(timeout=5.0)
+
+
+def start_link(ros, profile, extra_env=None):
+    states = ros.subscribe(JointState, 'joint_states')
+    nx = ros.start('mock_nx100', params_file=profile, extra_env=extra_env)
+    bridge = ros.start('hsc_bridge', params_file=profile, extra_env=extra_env)
+    states.wait(timeout=30.0, what='joint_states from the bridge')
+    return states, nx, bridge
+
+
+def _bump(t: float, duration: float) -> float:
+    return 0.5 * (1 - math.cos(2 * math.pi * t / duration)) if 0 <= t <= duration else 0.0
+
+
+def _bump_integral(t: float, duration: float) -> float:
+    t = min(max(t, 0.0), duration)
+    return 0.5 * (t - duration / (2 * math.pi) * math.sin(2 * math.pi * t / duration))
+
+
+def test_command_stream_to_joint_states_tracks_a_velocity_profile_within_one_cycle(ros):
+    profile, _, _ = link_profile(ros, bridge={'command_timeout': 0.05})
+    states, _, _ = start_link(ros, profile)
+    pub = ros.publisher(Float64MultiArray, CMD)
+    ros.wait_for_subscribers(pub)
+    p0 = np.array(states.last.position)
+    assert tuple(states.last.name) == DIA10_JOINTS
+    peak = np.zeros(N)
+    peak[0], peak[2], peak[6] = 0.4, -0.3, 0.25
+    duration = 1.0
+    clock_offset = time.time() - time.monotonic()
+    streamer = Streamer(pub, lambda t: peak * _bump(t, duration), duration=duration + 0.3)
+    states.clear()
+    streamer.start()
+    streamer.join(timeout=30.0)
+    # The robot sees zero velocity commands for the last 0.3 s, then the bridge's zeros.
+    done = streamer.t0 + clock_offset + duration + 0.3
+    final = states.wait(lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 > done
+                        + 0.1, timeout=10.0, what='joint_states after the profile')
+    sent_t = np.array([t for t, _ in streamer.sent] + [duration + 0.3])
+    sent_u = np.array([u for _, u in streamer.sent])
+    commanded = (sent_u * np.diff(sent_t)[:, None]).sum(axis=0)  # what was held, when
+    one_cycle = np.abs(peak).max() / 500.0
+    moved = np.array(final.position) - p0
+    np.testing.assert_allclose(moved[:N], commanded, atol=one_cycle)
+    np.testing.assert_allclose(moved[:N], peak * duration / 2, atol=3 * one_cycle)
+    np.testing.assert_allclose(final.position[N:], DIA10_START[N:], atol=1e-12)
+    # While moving, the arm is never ahead of the command by more than one cycle's motion,
+    # nor more than 250 ms behind it.
+    checked = 0
+    for msg in states.messages:
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 - clock_offset - streamer.t0
+        if not 0.0 <= t <= duration:
+            continue
+        now = np.array(msg.position[:N]) - p0[:N]
+        for j in np.flatnonzero(peak):
+            s = np.sign(peak[j])
+            ahead = s * now[j] - abs(peak[j]) * _bump_integral(t, duration)
+            behind = abs(peak[j]) * _bump_integral(t - 0.25, duration) - s * now[j]
+            assert ahead <= one_cycle + 1e-9, (j, t)
+            assert behind <= one_cycle + 1e-9, (j, t)
+        checked += 1
+    assert checked > 100
+
+
+COMMANDER = r"""
+import sys, time
+import rclpy
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+rclpy.init()
+node = Node('test_commander')
+pub = node.create_publisher(Float64MultiArray, sys.argv[1], 10)
+u = [float(v) for v in sys.argv[2:]]
+t0, k = time.monotonic(), 0
+while True:
+    pub.publish(Float64MultiArray(data=u))
+    k += 1
+    delay = t0 + k * 0.002 - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)
+"""
+
+
+def test_killing_the_commanding_process_stops_the_robot_and_the_bridge_reports_it(ros):
+    profile, _, _ = link_profile(ros)  # command_timeout 10 ms, max_acceleration 20 rad/s^2
+    states, _, bridge = start_link(ros, profile)
+    status = ros.subscribe(DiagnosticStatus, 'hsc/status')
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics')
+    u = [0.5] + [0.0] * (N - 1)
+    commander = subprocess.Popen([sys.executable, '-c', COMMANDER, CMD, *map(str, u)],
+                                 env=ros.env, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL)
+    try:
+        states.wait(lambda m: abs(m.velocity[0] - 0.5) < 1e-9, timeout=30.0,
+                    what='torso at 0.5 rad/s')
+        status.wait(lambda m: m.message == 'streaming', timeout=10.0, what='streaming')
+        status.clear()
+        commander.send_signal(signal.SIGKILL)
+        commander.wait(timeout=10.0)
+    finally:
+        if commander.poll() is None:
+            commander.kill()
+    report = status.wait(lambda m: m.message.startswith('controller silent'), timeout=10.0,
+                         what='controller silent on hsc/status')
+    assert report.level == DiagnosticStatus.WARN
+    stop = wait_diag(diag, ROBOT, lambda v: v.get('stop.cause') == 'host_zero', timeout=10.0)
+    # On mock_nx100's clock, from the controller's last message: the bridge's 10 ms, then
+    # 0.5 rad/s at 20 rad/s^2 (25 ms); a few cycles of scheduling margin for this machine.
+    elapsed = float(stop['stop.since_source_ms'])
+    assert 10.0 + 25.0 - 2.0 <= elapsed <= 10.0 + 25.0 + 20.0, elapsed
+    states.clear()
+    rest = states.wait(timeout=5.0)
+    assert rest.velocity[0] == 0.0
+    link = wait_diag(diag, BRIDGE, lambda v: int(v['controller_timeouts']) >= 1)
+    assert 'commanding zero velocity' in link['last_event']
+    assert 'commanding zero velocity' in bridge.output()
+
+
+def test_loss_reordering_and_duplicates_are_survived_and_accounted_exactly(ros):
+    faults = {'loss': 0.05, 'reorder': 0.05, 'duplicate': 0.05}
+    profile, _, _ = link_profile(
+        ros, bridge={'command_timeout': 0.05},
+        nx={**{f'command_faults.{k}': v for k, v in faults.items()},
+            **{f'state_faults.{k}': v for k, v in faults.items()}, 'state_faults.seed': 2})
+    states, _, _ = start_link(ros, profile)
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics')
+    pub = ros.publisher(Float64MultiArray, CMD)
+    ros.wait_for_subscribers(pub)
+    u = np.zeros(N)
+    u[0] = 0.2
+    streamer = Streamer(pub, lambda t: u, rate=200.0)
+    streamer.start()
+    try:
+        first = states.wait(lambda m: abs(m.velocity[0] - 0.2) < 1e-9, timeout=30.0,
+                            what='torso moving')
+        # Commands: counted in the same mock_nx100 snapshot as the injection.
+        a = wait_diag(diag, ROBOT, lambda v: int(v['command_faults.reordered']) >= 20
+                      and int(v['state_faults.reordered']) >= 20, timeout=60.0)
+        b = wait_diag(diag, BRIDGE, lambda v: float(v['_stamp']) > float(a['_stamp']) + 0.1)
+        c = wait_diag(diag, ROBOT, lambda v: float(v['_stamp']) > float(b['_stamp']))
+        last = states.last
+    finally:
+        streamer.stop()
+
+    def injected(v, side):
+        g = {k: int(v[f'{side}.{k}']) for k in ('dropped', 'reordered', 'duplicated',
+                                                  'pending', 'leading', 'corrupted')}
+        return {'lost': g['dropped'] + g['reordered'] - g['pending'] - g['leading'],
+                'stale': g['reordered'], 'duplicate': g['duplicated']}
+
+    for snap in (a, c):
+        got = {k: int(snap[f'commands.{k}']) for k in ('lost', 'stale', 'duplicate')}
+        assert got == injected(snap, 'command_faults')
+        assert int(snap['commands.rejected']) == 0
+    # States: the bridge's counts lie between two mock_nx100 snapshots taken around them.
+    low, high = injected(a, 'state_faults'), injected(c, 'state_faults')
+    for k in ('lost', 'stale', 'duplicate'):
+        assert low[k] <= int(b[f'rx.{k}']) <= high[k], (k, low, b[f'rx.{k}'], high)
+    assert int(b['rx.echo_regressions']) == 0  # never an older command executed
+    assert int(b['rx.rejected']) == 0
+    # Motion continued at the commanded speed.
+    dt = (last.header.stamp.sec - first.header.stamp.sec
+          + (last.header.stamp.nanosec - first.header.stamp.nanosec) * 1e-9)
+    assert (last.position[0] - first.position[0]) == pytest.approx(0.2 * dt, abs=0.02)
+
+
+def test_forged_state_packets_are_rejected_and_robot_silence_is_a_fault(ros):
+    host_port, robot_port, foreign_port = free_ports(3)
+    profile = ros.profile({'hsc_bridge': {
+        'local_port': host_port, 'robot_port': robot_port, 'key_env': 'DIA10_TEST_KEY',
+        'diagnostics_period': 0.2, 'robot_timeout': 0.1}})
+    status = ros.subscribe(DiagnosticStatus, 'hsc/status')
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics')
+    states = ros.subscribe(JointState, 'joint_states')
+    robot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    robot.bind(('127.0.0.1', robot_port))
+    robot.settimeout(0.5)
+    socks = []
+    try:
+        ros.start('hsc_bridge', params_file=profile, extra_env={'DIA10_TEST_KEY': KEY})
+        waiting = status.wait(lambda m: m.level == DiagnosticStatus.ERROR, timeout=30.0,
+                              what='no robot: ERROR')
+        assert waiting.message == 'waiting for the robot'
+        data, host = robot.recvfrom(2048)
+        assert host == ('127.0.0.1', host_port) and len(data) == 128  # HMAC-tagged
+        keyed = HscCodec(N, KEY.encode())
+        session = new_session(b'\x05\x06\x07\x08')
+        bogus = np.full(N, 9.0)
+
+        def state(seq, codec=keyed, positions=None):
+            p = bogus if positions is None else positions
+            return codec.pack_state(StatePacket(session, seq, seq, p, np.zeros(N)))
+
+        other_port = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        other_port.bind(('127.0.0.1', foreign_port))
+        other_addr = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        other_addr.bind(('127.0.0.2', robot_port))  # the robot's port, another address
+        socks = [other_port, other_addr]
+        flipped = bytearray(state(1))
+        flipped[60] ^= 0x01
+        forged = [(other_port, state(1)), (other_addr, state(2)),
+                  (robot, state(3, HscCodec(N))),  # no HMAC while a key is set
+                  (robot, state(4, HscCodec(N, b'some-other-key-of-enough-length'))),
+                  (robot, bytes(flipped))]
+        good = np.array(DIA10_START[:N])
+        for k in range(100):
+            for sock, data in forged:
+                sock.sendto(data, ('127.0.0.1', host_port))
+            robot.sendto(state(100 + k, positions=good), ('127.0.0.1', host_port))
+        link = wait_diag(diag, BRIDGE, lambda v: int(v['rx.states']) == 100
+                         and int(v['rx.rejected']) == 500, timeout=20.0)
+        assert (int(link['rejected.peer']), int(link['rejected.unauthenticated']),
+                int(link['rejected.auth'])) == (200, 100, 200)
+        assert all(abs(m.position[0] - good[0]) < 1e-12 for m in states.messages)
+        assert len(states.messages) >= 1
+        # The robot falls silent: a fault on the status topic and in /diagnostics.
+        status.clear()
+        silent = status.wait(lambda m: m.message == 'robot silent', timeout=10.0,
+                             what='robot silent')
+        assert silent.level == DiagnosticStatus.ERROR
+        wait_diag(diag, BRIDGE, lambda v: int(v['robot_timeouts']) == 1)
+    finally:
+        robot.close()
+        for s in socks:
+            s.close()
+
+
+def test_a_robot_restart_is_resynchronised_and_reported(ros):
+    profile, _, _ = link_profile(ros, nx={'restart_after': 1.0, 'restart_downtime': 0.3})
+    status = ros.subscribe(DiagnosticStatus, 'hsc/status')
+    states, nx, bridge = start_link(ros, profile)
+    status.wait(lambda m: m.message == 'robot silent', timeout=30.0, what='robot silent')
+    back = status.wait(lambda m: 'robot restarted' in values(m)['last_event'], timeout=20.0,
+                       what='the restart reported')
+    assert 'resynchronised' in values(back)['last_event'] and int(values(back)['resyncs']) == 1
+    states.clear()
+    states.wait_count(50, timeout=10.0)  # joint_states flow again
+    status.wait(lambda m: m.message != 'robot silent' and m.level != DiagnosticStatus.ERROR,
+                timeout=10.0, what='the link healthy again')
+    assert 'restarted' in nx.output()
+    assert 'resynchronised' in bridge.output()
+
+
+def test_hold_service_clamping_and_refused_commands(ros):
+    profile, _, _ = link_profile(ros)
+    states, _, bridge = start_link(ros, profile)
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics')
+    status = ros.subscribe(DiagnosticStatus, 'hsc/status')
+    pub = ros.publisher(Float64MultiArray, CMD)
+    ros.wait_for_subscribers(pub)
+    command = np.zeros(N)
+    command[0] = 1000.0  # far above the torso's 133 deg/s
+    streamer = Streamer(pub, lambda t: command, rate=250.0)
+    streamer.start()
+    try:
+        states.wait(lambda m: abs(m.velocity[0] - TORSO_VMAX) < 1e-6, timeout=30.0,
+                    what='torso at its URDF velocity limit')
+        assert all(m.velocity[0] <= TORSO_VMAX + 1e-9 for m in states.messages)
+        command[0] = -0.3
+        states.wait(lambda m: abs(m.velocity[0] + 0.3) < 1e-9, timeout=10.0, what='-0.3')
+        resp = ros.call(SetBool, 'hsc/hold', SetBool.Request(data=True))
+        assert resp.success
+        states.clear()
+        states.wait(lambda m: m.velocity[0] == 0.0, timeout=10.0, what='held at rest')
+        status.wait(lambda m: m.message.startswith('holding'), timeout=10.0, what='holding')
+        ros.call(SetBool, 'hsc/hold', SetBool.Request(data=False))
+        states.wait(lambda m: abs(m.velocity[0] + 0.3) < 1e-9, timeout=10.0,
+                    what='moving again after release')
+    finally:
+        streamer.stop()
+    for data in ([1.0] * 3, [float('nan')] * N, [0.0] * (N - 1) + [float('inf')]):
+        pub.publish(Float64MultiArray(data=data))
+    link = wait_diag(diag, BRIDGE, lambda v: int(v['commands.refused']) == 3, timeout=10.0)
+    assert int(link['commands.clamped']) > 0
+    assert 'refused a command' in bridge.output()
+    assert bridge.alive()
+
+
+def test_a_key_variable_that_is_not_set_stops_the_bridge_with_a_message(ros):
+    profile = ros.profile({'hsc_bridge': {'key_env': 'DIA10_NO_SUCH_KEY_VARIABLE'}})
+    proc = ros.start('hsc_bridge', params_file=profile)
+    assert proc.wait(timeout=30.0) == 2
+    assert "'hsc_bridge.key_env' = 'DIA10_NO_SUCH_KEY_VARIABLE'" in proc.output()
+    proc = ros.start('hsc_bridge', params_file=ros.profile(
+        {'hsc_bridge': {'robot_address': '192.168.1.300'}}))
+    assert proc.wait(timeout=30.0) == 2
+    assert 'IPv4 address' in proc.output()
