@@ -72,13 +72,18 @@ def cloud_to_xyz(msg: PointCloud2) -> np.ndarray:
         raise MessageError(f'data holds {len(msg.data)} bytes, expected {count * step}')
     if count == 0:
         return np.zeros((0, 3), dtype=np.float32)
-    raw = np.frombuffer(bytes(msg.data[: count * step]) if not isinstance(msg.data, bytes)
-                        else msg.data[: count * step], dtype=np.uint8).reshape(count, step)
+    # A view of the message buffer (bytes or array.array), copied once below.
+    raw = np.frombuffer(msg.data, dtype=np.uint8, count=count * step).reshape(count, step)
     if offsets == {'x': 0, 'y': 4, 'z': 8}:
-        pts = raw[:, :12].copy().view('<f4').reshape(count, 3)
+        if step == 12:
+            pts = raw.view('<f4').reshape(count, 3).astype(np.float32)
+        else:
+            pts = raw[:, :12].copy().view('<f4').reshape(count, 3)
     else:
         pts = np.stack([raw[:, o:o + 4].copy().view('<f4')[:, 0]
                         for o in (offsets['x'], offsets['y'], offsets['z'])], axis=1)
+    if np.isfinite(pts.reshape(-1)).all():  # the usual case: skip the row-wise filter
+        return pts
     return pts[np.isfinite(pts).all(axis=1)]
 
 
