@@ -45,16 +45,36 @@ controller:
 
 depth_ingest:
   ros__parameters:
+    image_topic: camera/depth/image_raw          # 16UC1 mm (0 invalid) or 32FC1 m (NaN)
+    camera_info_topic: camera/depth/camera_info
+    cloud_topic: obstacles/cloud_raw             # base frame, x y z float32
     min_range: 0.8               # m, Kinect default range
     max_range: 4.0               # m
     camera_position: [2.25, 0.0, 0.96]                            # m, in front, facing
     camera_rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]    # rad, optical frame
+    # camera_quaternion: [x, y, z, w]   replaces camera_rpy when given
+    # intrinsics: [fx, fy, cx, cy]       px, replaces K (for cameras that publish K[0] = 0)
+    workspace_min: [-2.2, -2.2, 0.1]   # m, crop box: arm reach + range of influence,
+    workspace_max: [2.2, 2.2, 3.3]     # m  above the floor
+    decimation: 1                # every n-th pixel and row
+    diagnostics_period: 1.0      # s
 
 cloud_filter:
   ros__parameters:
+    cloud_topics: [obstacles/cloud_raw]   # one per camera; fused
+    joint_states_topic: joint_states      # all 15 joints
+    points_topic: obstacles/points
+    markers_topic: obstacles/body_markers
+    markers_rate: 5.0            # Hz, 0 = off
     method: spheres              # spheres (Steps 1-6) or capsules
     padding: 0.03                # m
     influence_range: 0.6         # m, eta_lim: farther points are dropped
+    voxel_size: 0.02             # m, 0 = no downsampling
+    max_points: 4000             # cap; the points nearest to the body are kept
+    joint_state_tolerance: 0.05  # s, pose at the cloud's stamp or the cloud is dropped
+    joint_buffer_duration: 2.0   # s
+    fusion_max_age: 0.1          # s, other cameras' clouds fused when this fresh
+    diagnostics_period: 1.0      # s
 
 mock_robot:
   ros__parameters:

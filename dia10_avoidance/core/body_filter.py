@@ -1,0 +1,203 @@
+"""Removing the robot from a point cloud, then keeping only what the controller can feel.
+
+Section V-B of the paper, at the joint configuration of the cloud's stamp:
+
+- Body (Steps 1-6). ``method='spheres'``: the spheres of :mod:`.body` on every link of the
+  URDF collision model (both arms, torso and base column: the whole robot is in the
+  picture): centres at the joints and at equidistant points along each link, d = l / lambda,
+  n_p = l / d + 1, r_s^2 = (d/2)^2 + r^2 (Step 5). ``method='capsules'``: the alternative the
+  paper names but omits, one capsule (a cylinder with round ends) of radius r per link; it
+  hugs the links more tightly with far fewer elements. Either way every radius grows by
+  ``padding`` (depth noise, calibration error, the pose's age), and a point with
+  eta' = eta - (r + padding) <= 0 (Step 6) is the robot: removed.
+- Range of influence (the paper's last filtering step): the same elements grown by
+  ``influence_range`` more; a point outside all of them (eta' > influence_range) cannot
+  produce a repulsion (eq. 16-22 vanish beyond eta_lim / rho) and is dropped.
+- Bounded output: voxel-grid downsampling (centroids, :mod:`.voxel_grid`) and a cap on the
+  count that keeps the points nearest to the robot.
+
+Order of work (for speed; the result is the one stated above up to the voxel quantisation):
+an exact axis-aligned box of the grown elements drops most of the room with six compares
+per point; the voxel grid then reduces the rest (a surface at 2 m gives ~25 pixels per
+2 cm cell); the body and influence tests run on the cell centroids, in float64. A centroid
+is the mean of points within one cell, so classifying it instead of its points moves the
+decision boundary by at most one cell diagonal (sqrt(3) s, 3.5 cm at s = 2 cm) where a body
+surface and an obstacle share a cell: keep ``padding`` and ``voxel_size`` of that order.
+With ``voxel_size = 0`` every point is classified on its own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .body import sphere_layout
+from .kinematics import KinematicState, RobotModel
+from .voxel_grid import VoxelGrid
+
+METHODS = ('spheres', 'capsules')
+_CHUNK = 8192
+
+
+@dataclass(frozen=True)
+class BodyGeometry:
+    """The padded robot body at one configuration: segments a-b (a == b for spheres) with
+    radii (r_s or r, plus padding), in the base frame."""
+
+    method: str
+    a: np.ndarray  # (k, 3)
+    b: np.ndarray  # (k, 3)
+    radii: np.ndarray  # (k,)
+
+    def __len__(self) -> int:
+        return len(self.radii)
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """eta' of Step 6: signed distance (m) from each point (m x 3) to the padded body,
+        min over elements of (distance to the element's segment - its radius); <= 0 inside.
+
+        float32 in coordinates centred on the body (absolute error ~1e-5 m), elements x
+        points laid out so that the minimum runs over whole rows.
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        out = np.empty(p.shape[0])
+        if p.shape[0] == 0:
+            return out
+        lo, hi = self.bounds()
+        centre = 0.5 * (lo + hi)
+        a = (self.a - centre).astype(np.float32)
+        ab = (self.b - self.a).astype(np.float32)
+        aa = np.einsum('kj,kj->k', a, a)[:, None]
+        abab = np.einsum('kj,kj->k', ab, ab)
+        segments = bool(np.any(abab > 0.0))
+        inv = np.where(abab > 0.0, 1.0 / np.where(abab > 0.0, abab, 1.0), 0.0)[:, None]
+        aab = np.einsum('kj,kj->k', a, ab)[:, None]
+        abab = abab[:, None]
+        radii = self.radii.astype(np.float32)[:, None]
+        for s in range(0, p.shape[0], _CHUNK):
+            c = (p[s:s + _CHUNK] - centre).astype(np.float32)
+            # |p - a - t ab|^2 = |p|^2 - 2 p.a + |a|^2 - 2 t (p.ab - a.ab) + t^2 |ab|^2
+            d2 = a @ c.T
+            d2 *= -2.0
+            d2 += aa
+            d2 += np.einsum('mj,mj->m', c, c)[None]
+            if segments:
+                along = ab @ c.T
+                along -= aab
+                t = np.clip(along * inv, 0.0, 1.0)
+                d2 += t * (t * abab - 2.0 * along)
+            np.maximum(d2, 0.0, out=d2)
+            np.sqrt(d2, out=d2)
+            d2 -= radii
+            out[s:s + _CHUNK] = d2.min(axis=0)
+        return out
+
+    def bounds(self, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned box holding every element grown by ``margin`` (m)."""
+        r = (self.radii + margin)[:, None]
+        lo = np.minimum(self.a - r, self.b - r).min(axis=0)
+        hi = np.maximum(self.a + r, self.b + r).max(axis=0)
+        return lo, hi
+
+    def poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Centre (k x 3), orientation [x, y, z, w] taking z onto a-b (k x 4) and length
+        (k,) of every element (for RViz cylinder markers)."""
+        centres = 0.5 * (self.a + self.b)
+        axis = self.b - self.a
+        lengths = np.linalg.norm(axis, axis=1)
+        quats = np.tile([0.0, 0.0, 0.0, 1.0], (len(self), 1))
+        z = np.array([0.0, 0.0, 1.0])
+        for k in np.flatnonzero(lengths > 1e-9):
+            quats[k] = pin.Quaternion.FromTwoVectors(z, axis[k] / lengths[k]).coeffs()
+        return centres, quats, lengths
+
+
+@dataclass(frozen=True)
+class FilterCounts:
+    """What happened to the points of one cloud. Counts are input points (a cell counts all
+    of its points): points_in = body + out_of_range + capped + kept."""
+
+    points_in: int
+    body: int
+    out_of_range: int
+    capped: int
+    kept: int
+    points_out: int  # output points (cell centroids)
+
+
+@dataclass(frozen=True)
+class FilterResult:
+    points: np.ndarray  # (m, 3) float32, base frame
+    distances: np.ndarray  # (m,) eta' of each output point, m
+    counts: FilterCounts
+
+
+class BodyFilter:
+    """Body removal + range-of-influence crop + voxel downsampling + count cap."""
+
+    def __init__(self, robot: RobotModel, method: str = 'spheres', sphere_spacing: float = 0.1,
+                 padding: float = 0.03, influence_range: float = 0.6,
+                 voxel_size: float = 0.02, max_points: int = 4000) -> None:
+        if method not in METHODS:
+            raise ValueError(f'method {method!r} is not one of {METHODS}')
+        if padding < 0 or influence_range <= 0 or voxel_size < 0 or max_points < 1:
+            raise ValueError('padding >= 0, influence_range > 0, voxel_size >= 0 and '
+                             'max_points >= 1 are required')
+        self.robot = robot
+        self.method = method
+        self.padding = float(padding)
+        self.influence_range = float(influence_range)
+        self.max_points = int(max_points)
+        self.layout = sphere_layout(robot.shapes, sphere_spacing)
+        self._shape_joints = np.array([s.joint for s in robot.shapes], dtype=int)
+        self._shape_a = np.array([s.a for s in robot.shapes], dtype=float).reshape(-1, 3)
+        self._shape_b = np.array([s.b for s in robot.shapes], dtype=float).reshape(-1, 3)
+        self._shape_r = np.array([s.radius for s in robot.shapes], dtype=float)
+        self.grid = VoxelGrid(voxel_size) if voxel_size > 0 else None
+
+    def geometry(self, q: np.ndarray, state: KinematicState | None = None) -> BodyGeometry:
+        """The padded body (Steps 2-5) at the full configuration ``q``."""
+        state = state or self.robot.compute(q, jacobians=False)
+        if self.method == 'spheres':
+            centres = self.layout.centres(state)
+            return BodyGeometry('spheres', centres, centres, self.layout.radii + self.padding)
+        a = state.points(self._shape_joints, self._shape_a)
+        b = state.points(self._shape_joints, self._shape_b)
+        return BodyGeometry('capsules', a, b, self._shape_r + self.padding)
+
+    def apply(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
+        """Filter a cloud (k x 3, base frame) against the body at its stamp."""
+        pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        n = pts.shape[0]
+        lo, hi = geometry.bounds(self.influence_range)
+        cols = np.ascontiguousarray(pts.T)
+        inside = np.ones(n, dtype=bool)
+        for axis in range(3):
+            c = cols[axis]
+            inside &= c >= np.float32(lo[axis])
+            inside &= c <= np.float32(hi[axis])
+        idx = np.flatnonzero(inside)
+        far = n - idx.size
+        if self.grid is not None:
+            vox = self.grid.downsample(tuple(np.take(cols[axis], idx) for axis in range(3)))
+            idx, counts = idx[vox.index], vox.counts
+        else:
+            counts = np.ones(idx.size, dtype=np.intp)
+        centres = pts[idx]
+        eta = geometry.distance(centres)
+        body = eta <= 0.0
+        near = ~body & (eta <= self.influence_range)
+        far += int(counts[~body & ~near].sum())
+        keep = np.flatnonzero(near)
+        capped = 0
+        if keep.size > self.max_points:  # keep the points nearest to the robot
+            order = np.argpartition(eta[keep], self.max_points - 1)
+            capped = int(counts[keep[order[self.max_points:]]].sum())
+            keep = keep[order[:self.max_points]]
+        out = centres[keep]
+        counts_out = FilterCounts(points_in=n, body=int(counts[body].sum()), out_of_range=far,
+                                  capped=capped, kept=int(counts[keep].sum()),
+                                  points_out=int(keep.size))
+        return FilterResult(out, eta[keep], counts_out)

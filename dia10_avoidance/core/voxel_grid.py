@@ -1,0 +1,84 @@
+"""Voxel-grid downsampling: one measured point per occupied cubic cell.
+
+Cells are aligned on the base frame (cell (i, j, k) holds i s <= x < (i + 1) s, ...), so a
+static surface falls into the same cells frame after frame. Each occupied cell is
+represented by one of its own points (not a centroid: every output point is a measurement,
+which keeps "this point passed the body test" true of what the controller receives) and
+carries the count of its points.
+
+Grouping is done without a sort: every point writes its index into a table slot derived
+from its cell key (last writer wins) and reads the winner back; points with the same
+winner share its cell. The table is a direct index when the points' bounding box has no
+more cells than the table; otherwise keys are hashed into it, and points whose slot was won
+by another cell (a clash) are grouped by ``np.unique`` instead, so the grouping is exact
+either way. The table is allocated once and restored to empty after each call, so memory
+stays flat.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Voxels:
+    """Index of the representative point of each occupied cell (m,) and its count (m,)."""
+
+    index: np.ndarray
+    counts: np.ndarray
+
+
+class VoxelGrid:
+    """Group points into cubic cells of side ``size`` (m)."""
+
+    def __init__(self, size: float, table_bits: int = 21) -> None:
+        if not size > 0:
+            raise ValueError(f'voxel size {size} must be > 0')
+        self.size = float(size)
+        self._table = np.full(1 << table_bits, -1, dtype=np.int32)
+        self._mask = (1 << table_bits) - 1
+
+    def keys(self, cols: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, int]:
+        """Cell keys (dense over the points' bounding box) and that box's cell count."""
+        inv = np.float32(1.0 / self.size)
+        idx = []
+        for axis in range(3):
+            # grid-aligned corner at or below every point, so the cast below floors
+            base = np.floor(float(cols[axis].min()) / self.size) * self.size
+            c = cols[axis] - np.float32(base)
+            c *= inv
+            idx.append(c.astype(np.int32))
+        dims = [int(i.max()) + 1 for i in idx]
+        cells = dims[0] * dims[1] * dims[2]
+        if cells >= 2**31:
+            idx = [i.astype(np.int64) for i in idx]
+        key = idx[2] * dims[1]
+        key += idx[1]
+        key *= dims[0]
+        key += idx[0]
+        return key, cells
+
+    def downsample(self, cols: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Voxels:
+        """Cells of the points given as three float32 columns (x, y, z; finite)."""
+        n = cols[0].size
+        if n == 0:
+            return Voxels(np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp))
+        key, cells = self.keys(cols)
+        hashed = cells > self._mask + 1
+        slot = key & self._mask if hashed else key
+        table = self._table
+        order = np.arange(n, dtype=np.int32)
+        table[slot] = order
+        owner = table[slot]
+        table[slot] = -1
+        if hashed:
+            clash = np.flatnonzero(key[owner] != key)
+            if clash.size:  # another cell won these slots: group these points exactly
+                _, first, inverse = np.unique(key[clash], return_index=True,
+                                              return_inverse=True)
+                owner[clash] = clash[first][inverse]
+        reps = np.flatnonzero(owner == order)
+        counts = np.bincount(owner, minlength=n)[reps]
+        return Voxels(reps, counts)

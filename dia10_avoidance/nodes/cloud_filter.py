@@ -1,0 +1,213 @@
+"""cloud_filter: raw obstacle clouds -> the robot removed, only what is within reach.
+
+Subscribes one or more raw clouds (``cloud_topics``, sensor_msgs/PointCloud2 in
+robot.base_frame, e.g. from depth_ingest, one per camera) and ``joint_states`` (all robot
+joints: the right arm and torso are in the picture too). For every cloud, at the joint
+configuration of the cloud's stamp (joint states are buffered; interpolated between the
+samples around the stamp, else the nearest within ``joint_state_tolerance``, else the
+cloud is dropped and counted):
+
+1. body removal (section V-B, Steps 1-6): spheres on every link (d = l / lambda,
+   n_p = l/d + 1, r_s^2 = (d/2)^2 + r^2) or capsules (``method``), radii + ``padding``;
+2. range of influence: points farther than ``influence_range`` from the padded body are
+   dropped;
+3. voxel-grid downsampling (``voxel_size``) and a cap (``max_points``, nearest kept).
+
+Publishes the obstacle points (PointCloud2 x y z float32, base frame, the source image's
+stamp) on ``points_topic``. With several inputs, each cloud is fused with the newest
+filtered cloud of every other input not older than ``fusion_max_age``. RViz markers of the
+padded spheres or capsules go to ``markers_topic`` at ``markers_rate``; /diagnostics
+(diagnostic_msgs/DiagnosticArray) reports points in, removed as body, removed as out of
+range, capped, out, the processing time and every dropped input by reason (a malformed
+cloud, a cloud in another frame, no joint state near the stamp, bad joint states).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+import time
+
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState, PointCloud2
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..core.body_filter import BodyFilter, BodyGeometry
+from ..core.cloud_fusion import CloudFusion
+from ..core.config import urdf_xml
+from ..core.frame_counters import FrameCounters
+from ..core.joint_buffer import NS, JointBuffer
+from ..core.kinematics import RobotModel
+from ..core.perception_config import CloudFilterConfig
+from ._messages import (
+    JointPicker,
+    MessageError,
+    cloud_to_xyz,
+    ns_to_stamp,
+    stamp_to_ns,
+    xyz_to_cloud,
+)
+from ._params import declare_config
+from ._runner import run
+
+REASONS = ('malformed', 'frame', 'no_joint_state')
+_CLOUD_QOS = QoSProfile(depth=2, reliability=ReliabilityPolicy.BEST_EFFORT)
+_JOINT_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+class CloudFilter(Node):
+    def __init__(self) -> None:
+        super().__init__('cloud_filter')
+        robot_cfg, cfg = declare_config(self, CloudFilterConfig)
+        self.cfg: CloudFilterConfig = cfg
+        self.frame_id = robot_cfg.base_frame
+        model = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
+                                            robot_cfg.tool_frame, robot_cfg.base_frame)
+        self.filter = BodyFilter(model, cfg.method, robot_cfg.sphere_spacing, cfg.padding,
+                                 cfg.influence_range, cfg.voxel_size, cfg.max_points)
+        self.picker = JointPicker(robot_cfg.joints)
+        self.q_index = model.joint_index(robot_cfg.joints)
+        self.q_template = model.neutral()  # URDF joints not in robot.joints stay at zero
+        self.buffer = JointBuffer(model.nq, cfg.joint_buffer_duration,
+                                  cfg.joint_state_tolerance)
+        self.counters = FrameCounters(REASONS)
+        self.joint_states_in = 0
+        self.joint_states_rejected = 0
+        self.fusion = CloudFusion(len(cfg.cloud_topics), int(cfg.fusion_max_age * NS))
+        self.geometry: BodyGeometry | None = None
+        self.geometry_stamp = None
+        self.pub = self.create_publisher(PointCloud2, cfg.points_topic, QoSProfile(depth=5))
+        self.marker_pub = self.create_publisher(MarkerArray, cfg.markers_topic, 2)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(JointState, cfg.joint_states_topic, self._on_joints,
+                                 _JOINT_QOS)
+        for source, topic in enumerate(cfg.cloud_topics):
+            self.create_subscription(PointCloud2, topic, partial(self._on_cloud, source),
+                                     _CLOUD_QOS)
+        self.create_timer(cfg.diagnostics_period, self._publish_diagnostics)
+        if cfg.markers_rate > 0:
+            self.create_timer(1.0 / cfg.markers_rate, self._publish_markers)
+        inputs = ', '.join(self.resolve_topic_name(t) for t in cfg.cloud_topics)
+        self.get_logger().info(
+            f'{inputs} -> {self.resolve_topic_name(cfg.points_topic)}: {cfg.method} '
+            f'({len(self.filter.geometry(model.neutral()))} elements), padding '
+            f'{cfg.padding:g} m, influence {cfg.influence_range:g} m, voxel '
+            f'{cfg.voxel_size:g} m, cap {cfg.max_points}')
+
+    # inputs -------------------------------------------------------------------------------
+    def _on_joints(self, msg: JointState) -> None:
+        self.joint_states_in += 1
+        try:
+            positions = self.picker.positions(msg)
+        except MessageError as exc:
+            self.joint_states_rejected += 1
+            self.get_logger().warning(f'dropped a joint state: {exc}',
+                                      throttle_duration_sec=1.0)
+            return
+        q = self.q_template.copy()
+        q[self.q_index] = positions
+        self.buffer.push(stamp_to_ns(msg.header.stamp), q)
+
+    def _drop(self, reason: str, text: str) -> None:
+        self.counters.drop(reason, text)
+        self.get_logger().warning(f'dropped a cloud ({reason}): {text}',
+                                  throttle_duration_sec=1.0)
+
+    def _on_cloud(self, source: int, msg: PointCloud2) -> None:
+        t0 = time.perf_counter()
+        self.counters.received()
+        if msg.header.frame_id != self.frame_id:
+            self._drop('frame', f'cloud in frame {msg.header.frame_id!r}, expected '
+                       f'{self.frame_id!r} (no TF lookup is done)')
+            return
+        try:
+            points = cloud_to_xyz(msg)
+        except MessageError as exc:
+            self._drop('malformed', str(exc))
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        found = self.buffer.lookup(stamp)
+        if found is None:
+            newest = self.buffer.newest_stamp
+            age = 'no joint state received' if newest is None else \
+                f'newest joint state {(stamp - newest) / NS:+.3f} s from the stamp'
+            self._drop('no_joint_state', f'no joint state within '
+                       f'{self.cfg.joint_state_tolerance:g} s of the cloud stamp ({age})')
+            return
+        geometry = self.filter.geometry(found.q)
+        result = self.filter.apply(points, geometry)
+        out = result.points
+        if self.fusion.sources > 1:
+            others = self.fusion.update(source, stamp, out)
+            if others:  # overlapping views merge in the voxel grid; cap again
+                out = self.filter.apply(np.concatenate([out, *others]), geometry).points
+        self.pub.publish(xyz_to_cloud(out, self.frame_id, msg.header.stamp))
+        self.geometry, self.geometry_stamp = geometry, msg.header.stamp
+        c = result.counts
+        self.counters.published((time.perf_counter() - t0) * 1e3, points_in=c.points_in,
+                                body=c.body, out_of_range=c.out_of_range, capped=c.capped,
+                                points_out=out.shape[0], pose_offset_s=found.offset_s)
+
+    # outputs ------------------------------------------------------------------------------
+    def _publish_markers(self) -> None:
+        geometry = self.geometry
+        if geometry is None:
+            return
+        stamp = self.geometry_stamp or ns_to_stamp(0)
+        markers = []
+
+        def marker(kind: int, ns: str, position, radius: float, length: float = 0.0,
+                   quat=(0.0, 0.0, 0.0, 1.0)) -> Marker:
+            m = Marker(type=kind, action=Marker.ADD, ns=ns, id=len(markers))
+            m.header.frame_id = self.frame_id
+            m.header.stamp = stamp
+            m.pose.position = Point(x=float(position[0]), y=float(position[1]),
+                                    z=float(position[2]))
+            (m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z,
+             m.pose.orientation.w) = (float(v) for v in quat)
+            m.scale.x = m.scale.y = 2.0 * float(radius)
+            m.scale.z = float(length) if kind == Marker.CYLINDER else 2.0 * float(radius)
+            m.color.r, m.color.g, m.color.b, m.color.a = 0.2, 0.6, 1.0, 0.35
+            m.lifetime = Duration(sec=1)
+            markers.append(m)
+            return m
+
+        if geometry.method == 'spheres':
+            for centre, r in zip(geometry.a, geometry.radii, strict=True):
+                marker(Marker.SPHERE, 'body_spheres', centre, r)
+        else:
+            centres, quats, lengths = geometry.poses()
+            for k, r in enumerate(geometry.radii):
+                if lengths[k] > 0:
+                    marker(Marker.CYLINDER, 'body_capsules', centres[k], r, lengths[k],
+                           quats[k])
+                ends = (geometry.a[k], geometry.b[k]) if lengths[k] > 0 else (geometry.a[k],)
+                for end in ends:
+                    marker(Marker.SPHERE, 'body_capsules', end, r)
+        self.marker_pub.publish(MarkerArray(markers=markers))
+
+    def _publish_diagnostics(self) -> None:
+        level, message, values = self.counters.report(self.cfg.diagnostics_period)
+        values += [('joint_states_in', str(self.joint_states_in)),
+                   ('joint_states_rejected', str(self.joint_states_rejected)),
+                   ('joint_states_out_of_order', str(self.buffer.out_of_order)),
+                   ('joint_buffer_resets', str(self.buffer.resets))]
+        status = DiagnosticStatus(
+            level=bytes([level]), name=f'{self.get_fully_qualified_name()}: body filter',
+            message=message, hardware_id=self.frame_id,
+            values=[KeyValue(key=k, value=v) for k, v in values])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+
+def main(args=None) -> int:
+    return run(CloudFilter, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
