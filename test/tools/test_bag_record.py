@@ -110,3 +110,15 @@ def test_record_refuses_bad_requests(ros, tmp_path):
         assert fragment in proc.output()
     assert not (tmp_path / 'b').exists()  # a failed recording leaves no empty bag
     assert (tmp_path / 'taken').is_dir()
+
+
+def test_record_all_takes_every_topic_but_the_logging_ones(ros, tmp_path):
+    out = tmp_path / 'all'
+    ros.start('mock_robot')
+    ros.subscribe(JointState, 'joint_states').wait(timeout=30.0, what='joint_states')
+    proc = record(ros, '--all', '-o', out, '--duration', '1.0')
+    assert proc.wait(timeout=60.0) == 0, proc.output()
+    recorded = set(last_json(proc)['topics'])
+    assert '/joint_states' in recorded
+    assert not recorded & {'/rosout', '/parameter_events'}
+    assert {t['name'] for t in _bagio.bag_info(out)['topics']} == recorded

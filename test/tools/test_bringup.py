@@ -221,3 +221,12 @@ def test_sigterm_stops_everything(ros, tmp_path):
     code, summary, text = stopped(proc, signal.SIGTERM)
     assert code == 0 and summary['stopped_by'] == 'SIGTERM', text
     assert all(gone(pid) for pid in started_pids(text).values())
+
+
+def test_every_shipped_profile_with_a_bringup_section_can_start():
+    from dia10_avoidance.tools import bringup
+
+    for path in sorted((ROOT / 'config').glob('*.yaml')):
+        profile = load_profile(path)
+        if 'bringup' in profile.sections:
+            bringup.check_installed(profile['bringup'].launches())
