@@ -7,6 +7,7 @@ Suites (each in its own module ``dia10_avoidance/tools/_bench_<suite>.py`` expos
   perception   per-frame ingest + filter time, node latency, memory (issue: perception)
   io           UDP round-trip bridge <-> mock_nx100 and CPU (issue: robot I/O)
   pipeline     depth-frame stamp to first command through the real nodes
+  safety       obstacle tracker per frame and per query, escape law, SSM step (issue 7)
   all          every suite that is installed, one after the other
 
 Each suite prints a human-readable report and, as the last stdout line, its JSON result;
@@ -21,7 +22,7 @@ import importlib
 import json
 import sys
 
-SUITES = ('controller', 'perception', 'io', 'pipeline')
+SUITES = ('controller', 'perception', 'io', 'pipeline', 'safety')
 
 
 def _load(suite: str):
