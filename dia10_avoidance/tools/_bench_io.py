@@ -1,0 +1,296 @@
+"""io: UDP round trip hsc_bridge <-> mock_nx100 at 500 Hz and the CPU used by each process.
+
+Starts mock_nx100 and hsc_bridge as real processes on 127.0.0.1 (free ports, a private
+ROS domain with localhost discovery), streams a joint velocity command at ``--command-rate``
+from this process (the controller's part), lets the link warm up, then measures for
+``--duration`` seconds:
+
+- rtt_ms: network round trip of each new echo, measured by the bridge on its own clock,
+  (t_receive - echoed command stamp) - robot dwell (docs/hsc_protocol.md);
+- latency_ms: command sent to its first echo received, the robot's cycle phase included;
+- cpu_percent: user + system CPU time of each process over the window (/proc/<pid>/stat),
+  100 = one core;
+- the bridge's send loop period and overruns, lost, late and rejected packets.
+
+The percentiles are those of the bridge's window of the last duration * rate samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import math
+import os
+from pathlib import Path
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import yaml
+
+from dia10_avoidance.core.resources import resolve
+
+ROOT = Path(__file__).resolve().parents[2]
+_LOCK_DIR = Path(tempfile.gettempdir()) / 'dia10_avoidance_domains'
+BRIDGE, ROBOT = 'hsc_bridge: link', 'mock_nx100: robot'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--duration', type=float, default=10.0,
+                        help='measured seconds (default: 10)')
+    parser.add_argument('--warmup', type=float, default=2.0,
+                        help='seconds of streaming before the measurement (default: 2)')
+    parser.add_argument('--rate', type=float, default=500.0,
+                        help='link rate of both ends, Hz (default: 500)')
+    parser.add_argument('--command-rate', type=float, default=500.0,
+                        help='rate of the ROS command stream, Hz; 0: none, the bridge then '
+                        'streams zeros (default: 500)')
+    parser.add_argument('--hmac', action='store_true',
+                        help='authenticate with HMAC-SHA256 (a random key in the environment)')
+    parser.add_argument('--profile', default='package://dia10_avoidance/config/dia10.yaml',
+                        help='base profile (default: the shipped config/dia10.yaml)')
+
+
+def _free_ports(count: int) -> list[int]:
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
+    try:
+        for s in socks:
+            s.bind(('127.0.0.1', 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def _claim_domain():
+    """A ROS_DOMAIN_ID in 1..100 no test or benchmark on this machine is using."""
+    _LOCK_DIR.mkdir(exist_ok=True)
+    start = os.getpid() % 100
+    for k in range(100):
+        domain = 1 + (start + k) % 100
+        handle = open(_LOCK_DIR / f'{domain}.lock', 'w')  # noqa: SIM115 held while in use
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        return domain, handle
+    raise RuntimeError('no free ROS_DOMAIN_ID in 1..100')
+
+
+def _cpu_seconds(pid: int) -> float:
+    text = Path(f'/proc/{pid}/stat').read_text()
+    fields = text.rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _profile(args: argparse.Namespace, path: Path, host_port: int, robot_port: int,
+             window: int) -> None:
+    doc = yaml.safe_load(resolve(args.profile).read_text())
+    key_env = 'DIA10_BENCH_HSC_KEY' if args.hmac else ''
+    doc.setdefault('hsc_bridge', {})['ros__parameters'] = {
+        **doc.get('hsc_bridge', {}).get('ros__parameters', {}),
+        'local_address': '127.0.0.1', 'local_port': host_port,
+        'robot_address': '127.0.0.1', 'robot_port': robot_port, 'rate_hz': args.rate,
+        'stats_window': window, 'diagnostics_period': 0.5, 'key_env': key_env,
+        'key_file': '',
+        'command_timeout': 0.010 if args.command_rate <= 0 else min(
+            1.0, max(0.010, 3.0 / args.command_rate))}
+    doc.setdefault('mock_nx100', {})['ros__parameters'] = {
+        **doc.get('mock_nx100', {}).get('ros__parameters', {}),
+        'bind_address': '127.0.0.1', 'bind_port': robot_port,
+        'peer_address': '127.0.0.1', 'peer_port': host_port, 'rate_hz': args.rate,
+        'diagnostics_period': 0.5, 'key_env': key_env, 'key_file': ''}
+    path.write_text(yaml.safe_dump(doc))
+
+
+class _Diagnostics:
+    def __init__(self) -> None:
+        self.latest: dict[str, tuple[float, dict[str, str]]] = {}
+        self.cv = threading.Condition()
+
+    def add(self, msg) -> None:
+        with self.cv:
+            for status in msg.status:
+                if status.name in (BRIDGE, ROBOT):
+                    values = {kv.key: kv.value for kv in status.values}
+                    self.latest[status.name] = (time.monotonic(), values)
+            self.cv.notify_all()
+
+    def wait(self, name: str, after: float, predicate=lambda v: True,
+             timeout: float = 60.0, procs: dict | None = None) -> dict[str, str]:
+        deadline = time.monotonic() + timeout
+        with self.cv:
+            while True:
+                got = self.latest.get(name)
+                if got is not None and got[0] > after and predicate(got[1]):
+                    return got[1]
+                for proc_name, p in (procs or {}).items():
+                    if p.poll() is not None:
+                        raise RuntimeError(f'{proc_name} exited with code {p.returncode}')
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f'no {name} diagnostics within {timeout} s')
+                self.cv.wait(min(left, 0.5))
+
+
+def _pct(values: dict[str, str], name: str) -> dict[str, float]:
+    out = {}
+    for key in ('p50', 'p99', 'max'):
+        v = values.get(f'{name}_ms.{key}')
+        out[key] = float(v) if v is not None else math.nan
+    out['samples'] = int(values.get(f'{name}_ms.samples', 0))
+    return out
+
+
+def run(args: argparse.Namespace) -> dict:
+    from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    host_port, robot_port = _free_ports(2)
+    window = max(10, int(args.duration * args.rate))
+    domain, lock = _claim_domain()
+    tmp = Path(tempfile.mkdtemp(prefix='dia10_bench_io_'))
+    profile = tmp / 'profile.yaml'
+    _profile(args, profile, host_port, robot_port, window)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    if args.hmac:
+        env['DIA10_BENCH_HSC_KEY'] = os.urandom(24).hex()
+    procs: dict[str, subprocess.Popen] = {}
+    logs = []
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = Node('dia10_bench_io', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    diag = _Diagnostics()
+    node.create_subscription(DiagnosticArray, '/diagnostics', diag.add, 50)
+    pub = node.create_publisher(Float64MultiArray, 'forward_velocity_controller/commands', 10)
+    spin = threading.Thread(target=lambda: _spin(executor, context), daemon=True)
+    spin.start()
+    stop = threading.Event()
+    streamer = threading.Thread(target=_stream, args=(pub, args.command_rate, stop,
+                                                      Float64MultiArray), daemon=True)
+    try:
+        for name in ('mock_nx100', 'hsc_bridge'):
+            log = open(tmp / f'{name}.log', 'wb')  # noqa: SIM115 closed below
+            logs.append(log)
+            procs[name] = subprocess.Popen(
+                [sys.executable, '-m', f'dia10_avoidance.nodes.{name}', '--ros-args',
+                 '--params-file', str(profile)], env=env, stdout=log,
+                stderr=subprocess.STDOUT, cwd=str(ROOT), start_new_session=True)
+        try:
+            diag.wait(BRIDGE, 0.0, lambda v: int(v.get('rx.states', 0)) > 0, timeout=60.0,
+                      procs=procs)
+        except RuntimeError as exc:
+            raise RuntimeError(f'{exc}; logs in {tmp}') from None
+        if args.command_rate > 0:
+            streamer.start()
+        time.sleep(args.warmup)
+        t0 = time.monotonic()
+        cpu0 = {name: _cpu_seconds(p.pid) for name, p in procs.items()}
+        before = diag.wait(BRIDGE, t0, procs=procs)  # the counters: the first report after t0
+        time.sleep(args.duration)
+        t1 = time.monotonic()
+        cpu1 = {name: _cpu_seconds(p.pid) for name, p in procs.items()}
+        bridge = diag.wait(BRIDGE, t1, procs=procs)
+        robot = diag.wait(ROBOT, t1, procs=procs)
+        for name, p in procs.items():
+            if p.poll() is not None:
+                raise RuntimeError(f'{name} exited with {p.returncode}: see {tmp}')
+    finally:
+        stop.set()
+        if streamer.is_alive():
+            streamer.join(timeout=2.0)
+        for p in procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs.values():
+            try:
+                p.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        for log in logs:
+            log.close()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        spin.join(timeout=2.0)
+        lock.close()
+
+    wall = t1 - t0
+    delta = {k: int(bridge[k]) - int(before[k]) for k in
+             ('tx.packets', 'rx.states', 'rx.lost', 'rx.late', 'rx.stale', 'rx.duplicate',
+              'rx.rejected')}
+    result = {
+        'suite': 'io',
+        'rate_hz': args.rate,
+        'duration_s': round(wall, 3),
+        'auth': 'hmac-sha256' if args.hmac else 'crc32',
+        'command_rate_hz': args.command_rate,
+        'rtt_ms': _pct(bridge, 'rtt'),
+        'latency_ms': _pct(bridge, 'latency'),
+        'cpu_percent': {name: round(100.0 * (cpu1[name] - cpu0[name]) / wall, 2)
+                        for name in procs},
+        'packets': {'commands_sent': delta['tx.packets'], 'states_received': delta['rx.states'],
+                    'lost': delta['rx.lost'], 'late': delta['rx.late'],
+                    'stale': delta['rx.stale'], 'duplicate': delta['rx.duplicate'],
+                    'rejected': delta['rx.rejected'],
+                    'robot_commands_lost': int(robot['commands.lost'])},
+        'bridge_loop': {k: float(bridge[f'loop.{k}']) for k in
+                        ('period_p50_ms', 'period_p99_ms', 'period_max_ms', 'overruns')},
+        'robot_loop': {k: float(robot[f'loop.{k}']) for k in
+                       ('period_p50_ms', 'period_p99_ms', 'period_max_ms', 'overruns')},
+    }
+    _report(result)
+    return result
+
+
+def _spin(executor, context) -> None:
+    while context.ok():
+        try:
+            executor.spin_once(timeout_sec=0.05)
+        except Exception:  # shutdown races
+            if not context.ok():
+                return
+            raise
+
+
+def _stream(pub, rate: float, stop: threading.Event, msg_type) -> None:
+    """A slow sine on the torso (0.05 rad/s, 0.2 Hz) at ``rate`` on absolute deadlines."""
+    period = 1.0 / rate
+    t0 = time.monotonic()
+    k = 0
+    while not stop.is_set():
+        t = time.monotonic() - t0
+        u = [0.05 * math.sin(2 * math.pi * 0.2 * t)] + [0.0] * 7
+        pub.publish(msg_type(data=u))
+        k = max(k + 1, int(t / period) + 1)
+        delay = t0 + k * period - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+
+
+def _report(r: dict) -> None:
+    rtt, lat, cpu, pk = r['rtt_ms'], r['latency_ms'], r['cpu_percent'], r['packets']
+    print(f'io: hsc_bridge <-> mock_nx100 at {r["rate_hz"]:g} Hz for {r["duration_s"]:.1f} s '
+          f'({r["auth"]}, commands at {r["command_rate_hz"]:g} Hz)')
+    print(f'  round trip   p50 {rtt["p50"]:.3f} ms  p99 {rtt["p99"]:.3f} ms  '
+          f'max {rtt["max"]:.3f} ms  ({rtt["samples"]} samples)')
+    print(f'  cmd->state   p50 {lat["p50"]:.3f} ms  p99 {lat["p99"]:.3f} ms  '
+          f'max {lat["max"]:.3f} ms  (robot cycle phase included)')
+    print('  cpu          ' + '  '.join(f'{k} {v:.1f} %' for k, v in cpu.items()))
+    print(f'  packets      sent {pk["commands_sent"]}  states {pk["states_received"]}  '
+          f'lost {pk["lost"]}  late {pk["late"]}  rejected {pk["rejected"]}')
+    bl = r['bridge_loop']
+    print(f'  bridge loop  period p50 {bl["period_p50_ms"]:.3f} ms  p99 '
+          f'{bl["period_p99_ms"]:.3f} ms  overruns {bl["overruns"]:g}')
