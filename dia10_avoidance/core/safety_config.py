@@ -125,6 +125,16 @@ class SsmConfig:
     min_person_speed: float = param(
         0.0, 'floor on a measured person speed (a person at rest may start to move)',
         low=0.0, high=10.0, unit='m/s')
+    use_closing_rate: bool = param(
+        True, 'v_h is at least the rate at which the separation shrinks minus the robot '
+        'speed: a hand reaching out of a body that stands still is not missed')
+    closing_time_constant: float = param(
+        0.1, 'time constant of the low-pass filter of that rate (the separation changes '
+        'with each ~30 Hz depth frame)', low=0.0, low_open=True, high=5.0, unit='s')
+    max_closing_speed: float = param(
+        2.0, 'the filtered rate is clipped to this: a faster drop of the separation is a '
+        'new nearest point, not motion (2.0 m/s: the hand approach speed of ISO 13855)',
+        low=0.0, low_open=True, high=10.0, unit='m/s')
     reaction_time: float = param(
         0.1, 'T_r without the sensor: robot system reaction time to a stop request',
         low=0.0, high=5.0, unit='s')

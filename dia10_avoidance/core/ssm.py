@@ -13,7 +13,18 @@ interval, as its eq. 2-5 allow):
 v_h (m/s) is the person's speed toward the robot: measured (floored by
 ``min_person_speed``) or, when unknown (None), the standard's 1.6 m/s; v_r (m/s) is the
 robot's speed toward the person (negative values count as 0). C is the intrusion distance,
-Z_d and Z_r the position uncertainties of person and robot (m).
+Z_d and Z_r the position uncertainties of person and robot (m). A tracked speed is the
+speed of a whole cluster (a person), which misses a hand reaching out of a body at rest,
+so the monitor also filters the rate at which the separation d shrinks,
+
+    c_k = min(c_max, c_{k-1} + dt / (tau + dt) ((d_{k-1} - d_k) / dt - c_{k-1}))     (S8)
+
+(reset when d is not finite; c_max = ``max_closing_speed``, 2.0 m/s, the hand speed of
+ISO 13855: a faster drop is a new nearest point, not motion). The raw difference of a
+separation that changes with each depth frame is a train of spikes; the filter integrates
+them into the mean rate, as :class:`.escape.RepulsionRateFilter` does for f_r. The monitor
+uses v_h' = max(v_h, c - v_r) in (S2): the separation closes at v_h + v_r, so c - v_r is
+the person's part of it (``use_closing_rate``).
 
 The monitor compares the measured separation d (m, robot surface to nearest person point)
 with S_p each cycle and scales the robot command by s in [0, 1]:
@@ -73,7 +84,8 @@ class Separation:
     """The terms of (S1-S5), m and s."""
 
     person_speed: float  # v_h used, m/s
-    person_speed_known: bool
+    person_speed_known: bool  # a measured speed was given
+    closing_speed: float  # c of (S8) given, m/s (0: none)
     robot_speed: float  # v_r used (>= 0), m/s
     reaction_time: float  # T_r incl. latency, s
     stopping_time: float  # T_s, s
@@ -91,8 +103,12 @@ class Separation:
 
 
 def protective_separation(person_speed: float | None, robot_speed: float,
-                          config: SsmConfig) -> Separation:
-    """(S1-S5) for a person speed (m/s, None: unknown) and a robot speed toward them (m/s)."""
+                          config: SsmConfig, closing_speed: float = 0.0) -> Separation:
+    """(S1-S5) for a person speed (m/s, None: unknown) and a robot speed toward them (m/s).
+
+    ``closing_speed`` (m/s): the rate at which the separation shrinks, c of (S8); v_h is
+    at least c - v_r.
+    """
     known = person_speed is not None and math.isfinite(person_speed)
     if known:
         v_h = max(float(person_speed), 0.0, config.min_person_speed)
@@ -102,6 +118,8 @@ def protective_separation(person_speed: float | None, robot_speed: float,
     if not math.isfinite(v_r):
         raise ValueError(f'robot speed must be finite, got {robot_speed}')
     v_r = max(v_r, 0.0)
+    c = float(closing_speed) if math.isfinite(closing_speed) else 0.0
+    v_h = max(v_h, c - v_r)
     t_r = config.reaction_time + config.sensor_latency
     t_s, s_s = config.stop_time, config.stop_distance
     a = config.stop_deceleration
@@ -109,7 +127,8 @@ def protective_separation(person_speed: float | None, robot_speed: float,
         t_s = max(t_s, v_r / a)
         s_s = max(s_s, v_r * v_r / (2.0 * a))
     return Separation(
-        person_speed=v_h, person_speed_known=known, robot_speed=v_r, reaction_time=t_r,
+        person_speed=v_h, person_speed_known=known, closing_speed=c, robot_speed=v_r,
+        reaction_time=t_r,
         stopping_time=t_s, s_h=v_h * (t_r + t_s), s_r=v_r * t_r, s_s=s_s,
         c=config.intrusion_distance, z_d=config.person_uncertainty,
         z_r=config.robot_uncertainty)
@@ -163,6 +182,8 @@ class SsmMonitor:
         self._t: float | None = None
         self._stop_since = 0.0
         self._clear_since: float | None = None
+        self._last_d: float | None = None  # previous finite separation, for (S8)
+        self.closing_speed = 0.0
 
     def step(self, t: float, separation: float, person_speed: float | None,
              robot_speed: float) -> SsmOutput:
@@ -179,9 +200,11 @@ class SsmMonitor:
         self._t = t
         cfg = self.config
         d = float(separation)
+        self._closing(d, dt)
         if math.isnan(d):
             d = 0.0
-        terms = protective_separation(person_speed, robot_speed, cfg)
+        closing = self.closing_speed if cfg.use_closing_rate else 0.0
+        terms = protective_separation(person_speed, robot_speed, cfg, closing)
         s_p = terms.total
         if not cfg.enabled:
             self.state, self.scale = SsmState.CLEAR, 1.0
@@ -216,6 +239,21 @@ class SsmMonitor:
         else:
             self.state = SsmState.SLOWING
         return self._output(d, terms, target, t)
+
+    def _closing(self, d: float, dt: float) -> None:
+        """(S8)."""
+        if not math.isfinite(d):
+            self._last_d, self.closing_speed = None, 0.0
+            return
+        if self._last_d is None:
+            self._last_d, self.closing_speed = d, 0.0
+            return
+        if dt > 0.0:
+            raw = (self._last_d - d) / dt
+            tau = self.config.closing_time_constant
+            c = self.closing_speed + dt / (tau + dt) * (raw - self.closing_speed)
+            self.closing_speed = min(self.config.max_closing_speed, c)
+            self._last_d = d
 
     def _output(self, d: float, terms: Separation, target: float, t: float) -> SsmOutput:
         stopped = self.state is SsmState.PROTECTIVE_STOP

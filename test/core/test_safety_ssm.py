@@ -21,6 +21,9 @@ from dia10_avoidance.core.ssm import (
 )
 
 CFG = SsmConfig()
+# the state machine alone: separations jump from step to step, which (S8) would read as an
+# approach at up to 2 m/s (tested on its own below)
+STILL = dataclasses.replace(CFG, use_closing_rate=False)
 
 
 @pytest.mark.parametrize(('overrides', 'v_h', 'v_r', 'expected'), [
@@ -84,7 +87,7 @@ RAMP = round(CFG.resume_time / DT)  # 64 steps from 0 to 1
 class Run:
     """A monitor stepped every DT with a person at rest and the robot at rest."""
 
-    def __init__(self, config: SsmConfig = CFG) -> None:
+    def __init__(self, config: SsmConfig = STILL) -> None:
         self.monitor = SsmMonitor(config)
         self.k = 0
         self.out = None
@@ -182,11 +185,58 @@ def test_an_unknown_person_speed_stops_where_a_measured_still_person_does_not():
 
 
 def test_robot_speed_toward_the_person_widens_the_protective_distance():
-    monitor = SsmMonitor()
+    monitor = SsmMonitor(STILL)
     out = monitor.step(0.0, 0.3, 0.0, 0.35)  # S_p = 0.22 + 0.35 * 0.2 = 0.29
     assert out.protective_distance == pytest.approx(0.29)
     assert out.state is SsmState.SLOWING
     assert monitor.step(0.01, 0.3, 0.0, 1.0).state is SsmState.PROTECTIVE_STOP  # S_p = 0.42
+
+
+def _reach(config: SsmConfig, hand_speed: float, robot_speed: float = 0.0):
+    """A hand reaching at hand_speed out of a body that stands still (tracked speed 0),
+    sensed at 30 Hz, monitored at 500 Hz; returns the output at the first protective stop
+    and the largest closing speed estimate seen."""
+    monitor = SsmMonitor(config)
+    top = 0.0
+    for k in range(3000):
+        t = k * 0.002
+        frame_t = math.floor(t * 30.0) / 30.0
+        d = 1.5 - (hand_speed + robot_speed) * frame_t
+        out = monitor.step(t, d, 0.0, robot_speed)
+        top = max(top, monitor.closing_speed)
+        if out.state is SsmState.PROTECTIVE_STOP:
+            return out, top
+    raise AssertionError('never stopped')
+
+
+def test_a_hand_reaching_out_of_a_still_body_is_seen_by_the_closing_rate():
+    guarded, top = _reach(CFG, 1.5)
+    blind, _ = _reach(STILL, 1.5)
+    # (S8) reads about 1.5 m/s: S_p = 0.22 + 1.5 * 0.5 = 0.97 m, against 0.22 m without it
+    assert guarded.terms.person_speed == pytest.approx(1.5, abs=0.25)
+    assert guarded.terms.closing_speed > 1.2 and guarded.terms.person_speed_known
+    assert guarded.separation > 0.8
+    assert blind.separation <= S_P
+    assert top <= CFG.max_closing_speed
+
+
+def test_the_closing_rate_does_not_count_the_robot_speed_twice():
+    out, top = _reach(CFG, 0.0, robot_speed=0.3)  # a still person, the robot approaching
+    assert top == pytest.approx(0.3, abs=0.1)
+    assert out.terms.person_speed < 0.1  # c - v_r
+    reference = protective_separation(0.0, 0.3, CFG).total
+    assert out.protective_distance == pytest.approx(reference, abs=0.05)
+
+
+def test_a_jump_of_the_separation_is_clipped_and_inf_resets_the_rate():
+    monitor = SsmMonitor(CFG)
+    monitor.step(0.0, 1.5, 0.0, 0.0)
+    monitor.step(0.002, 0.6, 0.0, 0.0)  # another object is now the nearest
+    assert 0.0 < monitor.closing_speed <= CFG.max_closing_speed
+    monitor.step(0.004, math.inf, 0.0, 0.0)
+    assert monitor.closing_speed == 0.0
+    monitor.step(0.006, 0.6, 0.0, 0.0)  # someone appears: no rate from inf
+    assert monitor.closing_speed == 0.0
 
 
 def test_bad_inputs_and_time():
