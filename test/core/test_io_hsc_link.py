@@ -50,7 +50,8 @@ class Link:
     def t(self) -> float:
         return self.k * DT
 
-    def cycle(self, u=None) -> None:
+    def cycle(self, u=None, late: list[tuple[bytes, tuple]] = ()) -> None:
+        """One cycle; ``late`` datagrams reach the robot after the host's packet."""
         t = self.t
         if u is not None:
             self.host.set_command(np.asarray(u, dtype=float), t - 0.0003)
@@ -58,6 +59,8 @@ class Link:
             self.cmd_inj.push(self.host.next_packet(t), t + 0.0002)
         for data, _, due in self.cmd_inj.pop_ready(t + 0.001):
             self.robot.receive(data, HOST, due)
+        for data, addr in late:
+            self.robot.receive(data, addr, t + 0.0009)
         if self.robot_runs:
             self.state_inj.push(self.robot.step(t + 0.001, DT), t + 0.0012)
             for data, _, due in self.state_inj.pop_ready(t + 0.0012):
@@ -167,15 +170,18 @@ def test_foreign_corrupt_and_unauthenticated_packets_are_rejected_and_never_move
     wrong = HscCodec(robot.n, b'not-the-shared-key-at-all').pack_command(
         CommandPacket(link.host.session, 10**6, 1, fast))
     for _ in range(20):
-        t = link.t
-        for data, addr in ((forged, ('127.0.0.1', 40000)), (forged, ('127.0.0.2', 50050)),
-                           (bytes(corrupt), HOST), (unauth, HOST), (wrong, HOST)):
-            link.robot.receive(data, addr, t)
-        link.cycle()
+        seq = link.host.seq
+        # Validly signed replays from the host's own endpoint: the command just sent (a
+        # duplicate) and an older one (stale), after the host's packet of this cycle.
+        replays = [(keyed.pack_command(CommandPacket(link.host.session, s, 1, fast)), HOST)
+                   for s in (seq, seq - 3)]
+        link.cycle(late=[(forged, ('127.0.0.1', 40000)), (forged, ('127.0.0.2', 50050)),
+                         (bytes(corrupt), HOST), (unauth, HOST), (wrong, HOST), *replays])
     np.testing.assert_array_equal(link.robot.drive.theta, theta)
     c = link.robot.counters()
     assert (c['rejected.peer'], c['rejected.auth'], c['rejected.unauthenticated']) == (
         40, 40, 20)
+    assert (c['commands.duplicate'], c['commands.stale']) == (20, 20)
     # Forged state packets at the host: another port, another address, bad tag.
     state = keyed.pack_state(StatePacket(0xA1A1, link.robot.seq + 3, 1, fast, fast))
     before = len(link.states)
