@@ -1,14 +1,137 @@
 """Parameters of the reactive controller (section ``controller`` of a profile).
 
 Defaults are the paper's figures (section VI): Kp = 70 I s^-1, Ko = 70 I rad s^-1,
-alpha = -1e-2, k_LO = 5, eta_lim = 0.6 m, v_max = 0.35 m/s, rho = 0.6 m, b = 9.
+alpha = -1e-2, k_LO = 5, eta_lim = 0.6 m, v_max = 0.35 m/s, rho = 0.6 m, b = 9. What the
+paper leaves open (damping near singularities, joint velocity and acceleration limits, the
+position-limit guard, stale-data behaviour, the reference generator) is grouped below with
+the values docs/controller.md explains.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .params import param
+from .params import ConfigError, param, section
+
+# Experiment 2: a 0.2 m x 0.2 m rectangle in the plane x = 0.816 m around p0, R = I.
+RECTANGLE = (
+    0.816, 0.556, 1.237,
+    0.816, 0.756, 1.237,
+    0.816, 0.756, 1.437,
+    0.816, 0.556, 1.437,
+)
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    """Joint and tool limits applied to every command (docs/controller.md, 'Limits')."""
+
+    velocity_scale: float = param(
+        1.0, 'fraction of the URDF joint velocity limits the controller may command',
+        low=0.0, low_open=True, high=1.0)
+    max_acceleration: tuple[float, ...] = param(
+        (10.0,), 'joint acceleration limit: one value for every controlled joint or one per '
+        'joint (URDF has none)', min_length=1, low=0.0, low_open=True, high=1000.0,
+        unit='rad/s^2')
+    position_margin: float = param(
+        0.02, 'the command never takes a joint closer than this to its URDF position limit',
+        low=0.0, high=0.5, unit='rad')
+    max_tool_speed: float = param(0.5, 'largest commanded tool linear speed ||v_p||',
+                                  low=0.0, low_open=True, high=5.0, unit='m/s')
+    max_tool_angular_speed: float = param(
+        1.0, 'largest commanded tool angular speed ||v_o||', low=0.0, low_open=True,
+        high=10.0, unit='rad/s')
+    weight_max: float = param(
+        1e4, 'cap of the joint-limit weight W_ii of eq. (8), which is infinite at a limit',
+        low=1.0, low_open=True, high=1e9)
+
+
+@dataclass(frozen=True)
+class SingularityConfig:
+    """Damped weighted pseudo-inverse near singular configurations."""
+
+    threshold: float = param(
+        0.05, 'smallest singular value of J W^-1/2 below which damping starts', low=0.0,
+        low_open=True, high=2.0)
+    damping: float = param(
+        0.05, 'damping factor lambda_max reached at a singular configuration (sigma = 0)',
+        low=0.0, low_open=True, high=2.0)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """What the controller does when its inputs go missing or stale."""
+
+    joint_state_timeout_cycles: int = param(
+        5, 'joint state older than this many control cycles gives a zero command',
+        low=1, high=1000)
+    obstacle_timeout: float = param(
+        0.15, 'obstacle data older than this (or none yet) is stale', low=0.0,
+        low_open=True, high=10.0, unit='s')
+    stale_obstacle_action: str = param(
+        'slow', 'with stale obstacle data: slow to reduced_tool_speed, or stop',
+        choices=('slow', 'stop'))
+    reduced_tool_speed: float = param(
+        0.25, 'tool speed limit with stale obstacle data (every limit and the reference '
+        'scale by reduced_tool_speed / limits.max_tool_speed)', low=0.0, low_open=True,
+        high=5.0, unit='m/s')
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    """How obstacle points group into the obstacles O_k of eq. (16) and (20)."""
+
+    cluster_tolerance: float = param(
+        0.1, 'points in neighbouring voxels of this size form one obstacle', low=0.01,
+        high=2.0, unit='m')
+    max_obstacles: int = param(
+        16, 'largest number of obstacles; the smallest clusters beyond it merge into one',
+        low=1, high=256)
+    min_distance: float = param(
+        0.01, 'eta of eq. (16-17) is floored here so the fields stay finite inside a sphere',
+        low=0.001, low_open=False, high=0.5, unit='m')
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """The desired pose p_d(t), R_d(t): regulation or way-points, smooth quintic segments."""
+
+    mode: str = param('regulation', 'regulation: hold goal_position / goal_orientation '
+                      '(Experiment 1); waypoints: visit reference.waypoints (Experiment 2)',
+                      choices=('regulation', 'waypoints'))
+    waypoints: tuple[float, ...] = param(
+        RECTANGLE, 'way-point positions x, y, z, ... (orientation: goal_orientation)',
+        min_length=3, low=-5.0, high=5.0, unit='m')
+    dwell: float = param(0.5, 'rest at each way-point', low=0.0, high=60.0, unit='s')
+    loop: bool = param(True, 'after the last way-point start again from the first')
+    speed: float = param(0.15, 'peak tool speed of a planned segment', low=0.0,
+                         low_open=True, high=2.0, unit='m/s')
+    acceleration: float = param(0.5, 'peak tool acceleration of a planned segment',
+                                low=0.0, low_open=True, high=20.0, unit='m/s^2')
+    angular_speed: float = param(0.5, 'peak tool angular speed of a planned segment',
+                                 low=0.0, low_open=True, high=10.0, unit='rad/s')
+    angular_acceleration: float = param(1.0, 'peak tool angular acceleration of a segment',
+                                        low=0.0, low_open=True, high=50.0, unit='rad/s^2')
+    replan_error: float = param(
+        0.01, 'a new goal starts from the measured tool pose, not from the reference, when '
+        'the tracking error is larger than this', low=0.0, high=1.0, unit='m')
+
+    def validate(self) -> None:
+        if len(self.waypoints) % 3:
+            raise ConfigError('waypoints', list(self.waypoints),
+                              'x, y, z triples (a multiple of 3 values)')
+
+
+@dataclass(frozen=True)
+class TopicsConfig:
+    """Topic names (relative: they follow the node namespace)."""
+
+    command: str = param('forward_velocity_controller/commands',
+                         'joint velocity command out (std_msgs/Float64MultiArray, rad/s, '
+                         'robot.controlled_joints order)')
+    joint_states: str = param('joint_states', 'sensor_msgs/JointState in')
+    obstacles: str = param('obstacles/points', 'sensor_msgs/PointCloud2 in (base frame)')
+    goal: str = param('goal_pose', 'geometry_msgs/PoseStamped in (base frame): a new goal')
 
 
 @dataclass(frozen=True)
@@ -38,3 +161,29 @@ class ControllerConfig:
     goal_orientation: tuple[float, ...] = param(
         (0.0, 0.0, 0.0, 1.0), 'R0 of Experiment 1 as a quaternion [x, y, z, w]', length=4,
         low=-1.0, high=1.0)
+    link_avoidance: bool = param(True, 'null-space link repulsion of eq. (14-17)')
+    ee_avoidance: bool = param(True, 'end-effector repulsion of eq. (18-22)')
+    realtime_priority: int = param(
+        0, 'SCHED_FIFO priority of the control thread (0: normal scheduling); when the '
+        'system refuses it the node says so once and runs on', low=0, high=99)
+    marker_rate_hz: float = param(10.0, 'RViz marker rate (0: none)', low=0.0, high=100.0,
+                                  unit='Hz')
+    diagnostics_rate_hz: float = param(1.0, 'diagnostics rate', low=0.1, high=100.0,
+                                       unit='Hz')
+    status_rate_hz: float = param(10.0, 'status is published on every change and at this '
+                                  'rate', low=0.1, high=1000.0, unit='Hz')
+    stats_window: int = param(15000, 'control cycles kept for the loop statistics',
+                              low=100, high=1000000)
+    # section() is a dataclasses.field(default_factory=...), hence the noqa.
+    limits: LimitsConfig = section(LimitsConfig, 'limits')  # noqa: RUF009
+    singularity: SingularityConfig = section(SingularityConfig, 'damping')  # noqa: RUF009
+    safety: SafetyConfig = section(SafetyConfig, 'stale inputs')  # noqa: RUF009
+    obstacles: ObstacleConfig = section(ObstacleConfig, 'obstacles')  # noqa: RUF009
+    reference: ReferenceConfig = section(ReferenceConfig, 'the desired pose')  # noqa: RUF009
+    topics: TopicsConfig = section(TopicsConfig, 'topic names')  # noqa: RUF009
+
+    def validate(self) -> None:
+        norm = sum(c * c for c in self.goal_orientation) ** 0.5
+        if abs(norm - 1.0) > 1e-3:
+            raise ConfigError('goal_orientation', list(self.goal_orientation),
+                              f'a unit quaternion [x, y, z, w] (norm is {norm:.6f})')

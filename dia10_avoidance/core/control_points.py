@@ -1,0 +1,101 @@
+"""The control points of the controller: spheres on the controlled links and the tool.
+
+The spheres are the body filter's layout (:func:`~.body.sphere_layout`, Steps 1-6 of section
+V-B) on the shapes of the links that a controlled joint moves: a link L_j of length l and
+radius r carries n_p = l / d + 1 centres, r_s^2 = (d/2)^2 + r^2, and distances are measured
+from the sphere surface, eta' = eta - r_s (Step 6).
+
+Per cycle :meth:`ControlPoints.evaluate` runs Pinocchio once (joint Jacobians, the tool
+frame) and returns a :class:`ControlFrame` with the tool pose, the tool Jacobian J (6 x n,
+eq. 4) and the sphere centres. The gradient of a distance eta = ||c - o|| from an obstacle
+point o to a centre c fixed on link j is grad eta = J_c^T n with n = (c - o) / ||c - o|| and
+J_c the point Jacobian (:meth:`KinematicState.point_jacobians`). It is evaluated without
+forming J_c: in Pinocchio's WORLD convention a joint column [v; w] moves a point p at
+v + w x p, so J_c^T n = mask_j * (V^T n + W^T (p x n)), mask_j the joints supporting link j.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .body import SphereLayout, sphere_layout
+from .kinematics import RobotModel
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True)
+class ControlFrame:
+    """Kinematics of the control points at one configuration."""
+
+    q: np.ndarray  # (nq,) full configuration
+    tool_position: np.ndarray  # (3,)
+    tool_rotation: np.ndarray  # (3, 3)
+    jacobian: np.ndarray  # (6, n) eq. (4), LOCAL_WORLD_ALIGNED
+    centres: np.ndarray  # (m, 3) sphere centres, base frame
+    _world_jacobian: np.ndarray  # (6, n) WORLD-frame joint columns
+    _mask: np.ndarray  # (m, n) 1 where column c moves sphere k
+
+    def distance_gradients(self, spheres: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """grad eta = J_c^T n (k x n) for the spheres ``spheres`` and unit normals (k x 3)."""
+        p = self.centres[spheres]
+        n = normals
+        pxn = np.empty_like(n)  # p x n, written out: np.cross costs more than the rest
+        pxn[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]
+        pxn[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
+        pxn[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
+        jac = self._world_jacobian
+        return self._mask[spheres] * (n @ jac[:3] + pxn @ jac[3:])
+
+
+class ControlPoints:
+    """Control spheres of the controlled links and the per-cycle kinematics."""
+
+    def __init__(self, robot: RobotModel, spacing: float) -> None:
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()  # a work area of our own
+        controlled = {int(j) for j in robot.controlled_pin_joints}
+        shapes = [s for s in robot.shapes if s.joint in controlled]
+        self.shapes = tuple(shapes)
+        self.layout: SphereLayout = sphere_layout(shapes, spacing)
+        self.radii = self.layout.radii
+        joints = self.layout.joints
+        self._joints = np.unique(joints)
+        self._slot = np.searchsorted(self._joints, joints)
+        # mask[k, c] = 1 if controlled joint c supports the joint moving sphere k.
+        supports = [set(self.model.supports[int(j)]) for j in joints]
+        self._mask = np.array([[1.0 if int(c) in sup else 0.0
+                                for c in robot.controlled_pin_joints] for sup in supports])
+        self._mask.setflags(write=False)
+        # Spheres grouped by link (the shape they come from), padded with -1, for the
+        # link-obstacle distance eta_L,O = min over the link's spheres (eq. 16).
+        index = self.layout.shape_index
+        groups = [np.flatnonzero(index == i) for i in range(len(shapes))]
+        width = max(len(g) for g in groups)
+        self.link_groups = np.full((len(groups), width), -1, dtype=int)
+        for i, g in enumerate(groups):
+            self.link_groups[i, :len(g)] = g
+        self.link_names = tuple(s.link for s in shapes)
+
+    def __len__(self) -> int:
+        return len(self.layout)
+
+    def evaluate(self, q: np.ndarray) -> ControlFrame:
+        """Tool pose, J and sphere centres at the full configuration ``q`` (nq,)."""
+        model, data, robot = self.model, self.data, self.robot
+        q = np.asarray(q, dtype=float)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, robot.tool_frame_id)
+        tool = data.oMf[robot.tool_frame_id]
+        jac = pin.getFrameJacobian(model, data, robot.tool_frame_id, _LWA)[:, robot.ctrl_v]
+        world = data.J[:, robot.ctrl_v]
+        rot = np.array([data.oMi[int(j)].rotation for j in self._joints])
+        org = np.array([data.oMi[int(j)].translation for j in self._joints])
+        slot = self._slot
+        centres = np.einsum('kij,kj->ki', rot[slot], self.layout.local) + org[slot]
+        return ControlFrame(q, tool.translation.copy(), tool.rotation.copy(), jac, centres,
+                            world, self._mask)

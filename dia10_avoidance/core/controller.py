@@ -1,0 +1,323 @@
+"""The reactive controller: the paper's law (eq. 7-22) composed, stepped with time as an argument.
+
+One cycle of :meth:`ReactiveController.step` (time ``t`` in seconds on any monotonic clock):
+
+1. Inputs. theta missing, not finite, or older than ``safety.joint_state_timeout_cycles``
+   periods: the command is zero at once (JOINT_STATE_STALE). Obstacle data missing (also at
+   start-up) or older than ``safety.obstacle_timeout``: OBSTACLE_STALE, and the arm either
+   slows (every speed limit and the reference scaled by ``reduced_tool_speed /
+   max_tool_speed``) or ramps to rest, by ``safety.stale_obstacle_action``. The newest
+   obstacle set, stale or not, still repels.
+2. Paused or halted: ramp to rest within the acceleration limit, then hold zero.
+3. Kinematics (control_points.py): tool pose, J (eq. 4), sphere centres.
+4. Reference (references.py) at the reference time tau: p_d, p_d_dot, R_d, omega_d.
+5. Obstacles (obstacles.py): the nearest point of each obstacle to each sphere and the tool.
+6. v_c = [K_p e_p + p_d_dot + f_r; K_o e_o + omega_d] (eq. 11, 13, 21-22), ||v_p|| and
+   ||v_o|| capped at the tool speed limits (direction kept).
+7. u_task = J_w^+ v_c with W of eq. (8-9), damped near singularities (eq. 7);
+   u_null = alpha J_w^# W^-1 sigma, sigma of eq. (16-17) (eq. 14-15).
+8. Limits (motion_limits.py): velocity, acceleration, position guard.
+
+Whenever the arm was not tracking (start-up, stale joint state, pause, halt, stop for stale
+obstacles) the reference restarts from the *measured* pose at rest toward its target, so
+the arm never jumps. The object holds no clock and no ROS: a node and the scenario runner
+step the same object.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from .control_points import ControlFrame, ControlPoints
+from .controller_config import ControllerConfig
+from .controller_status import ControllerStatus, StatusFlags, status_of
+from .ee_repulsion import EndEffectorRepulsion, ee_repulsion
+from .joint_weights import joint_weights
+from .kinematics import RobotModel, quaternion_to_matrix
+from .link_repulsion import LinkRepulsion, link_repulsion
+from .motion_limits import LimitedCommand, MotionLimits, limit_command, ramp_to_zero
+from .obstacles import ObstacleSet
+from .params import ConfigError
+from .pose_control import clamp_norm, orientation_error, pose_control, position_error
+from .pseudo_inverse import weighted_pseudo_inverse
+from .references import PathLimits, PoseSample, ReferenceGenerator
+
+
+def _nan3() -> np.ndarray:
+    return np.full(3, np.nan)
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """The result of one cycle: the command and everything behind it."""
+
+    t: float
+    u: np.ndarray  # (n,) joint velocity command, rad/s, controlled-joint order
+    status: ControllerStatus
+    flags: StatusFlags
+    reason: str = ''  # why the command is what it is, when not NORMAL/AVOIDING
+    frame: ControlFrame | None = None
+    reference: PoseSample | None = None
+    position_error: np.ndarray = field(default_factory=_nan3)  # e_p, m
+    orientation_error: np.ndarray = field(default_factory=_nan3)  # e_o = e_qv
+    v_c: np.ndarray | None = None  # (6,) after the tool speed caps
+    u_task: np.ndarray | None = None
+    u_null: np.ndarray | None = None
+    links: LinkRepulsion | None = None
+    ee: EndEffectorRepulsion | None = None
+    sigma_min: float = math.nan  # smallest singular value of J W^-1/2
+    damping: float = 0.0  # lambda^2 in use
+    speed_scale: float = 1.0
+    limited: LimitedCommand | None = None
+
+
+class ReactiveController:
+    """The 500 Hz reactive controller as a pure object (see the module docstring)."""
+
+    def __init__(self, robot: RobotModel, cfg: ControllerConfig, sphere_spacing: float = 0.1,
+                 q_template: np.ndarray | None = None) -> None:
+        self.robot = robot
+        self.cfg = cfg
+        self.n = robot.n
+        self.period = 1.0 / cfg.rate_hz
+        self.points = ControlPoints(robot, sphere_spacing)
+        self.q_template = (robot.neutral() if q_template is None
+                           else np.array(q_template, dtype=float))
+        if self.q_template.shape != (robot.nq,):
+            raise ValueError(f'q_template has shape {self.q_template.shape}, '
+                             f'expected ({robot.nq},)')
+        acc = np.array(cfg.limits.max_acceleration, dtype=float)
+        if acc.shape[0] == 1:
+            acc = np.full(self.n, acc[0])
+        elif acc.shape[0] != self.n:
+            raise ConfigError('limits.max_acceleration', list(cfg.limits.max_acceleration),
+                              f'one value or one per controlled joint ({self.n})', 'controller')
+        lower, upper = robot.theta_lower, robot.theta_upper
+        if np.any(upper - lower <= 2.0 * cfg.limits.position_margin):
+            raise ConfigError('limits.position_margin', cfg.limits.position_margin,
+                              'less than half of every joint range', 'controller')
+        self.limits = MotionLimits(lower.copy(), upper.copy(),
+                                   cfg.limits.velocity_scale * robot.theta_velocity_limits,
+                                   acc, cfg.limits.position_margin)
+        ref = cfg.reference
+        self.reference = ReferenceGenerator(PathLimits(
+            ref.speed, ref.acceleration, ref.angular_speed, ref.angular_acceleration))
+        goal_r = quaternion_to_matrix(cfg.goal_orientation)
+        if ref.mode == 'waypoints':
+            pts = np.array(ref.waypoints, dtype=float).reshape(-1, 3)
+            self.reference.set_plan([(p, goal_r) for p in pts], 0.0, ref.loop, ref.dwell)
+        else:
+            self.reference.set_plan([(np.array(cfg.goal_position), goal_r)], 0.0)
+        reach = []
+        if cfg.link_avoidance:
+            reach.append(cfg.link_eta_lim + float(self.points.radii.max()))
+        if cfg.ee_avoidance:
+            reach.append(cfg.ee_rho)
+        self._reach = max(reach) if reach else 0.0
+        self._u_prev = np.zeros(self.n)
+        self._task_prev = np.zeros(self.n)  # the parts of the previous command
+        self._null_prev = np.zeros(self.n)
+        self._t_prev: float | None = None
+        self._tau = 0.0
+        self._restart = True  # restart the reference from the measured pose
+        self._paused = False
+        self._halted = False
+        self._tracking_error = 0.0  # ||e_p|| of the last cycle, m
+        self._measured: tuple[np.ndarray, np.ndarray] | None = None  # last tool pose
+
+    # commands between cycles ---------------------------------------------------------------
+    def set_goal(self, position: Sequence[float], rotation: np.ndarray) -> None:
+        """A new goal pose at run time, reached along a smooth path from the current
+        reference (or from the measured pose when the arm is at rest)."""
+        position = np.asarray(position, dtype=float)
+        if self._restart or not self.reference.started:
+            self.reference.set_plan([(position, rotation)], self._tau)
+            return
+        self.reference.regulate(position, rotation, self._tau)
+        if self._tracking_error > self.cfg.reference.replan_error and self._measured:
+            # The arm is far from its reference (out of reach, held back by a limit or an
+            # obstacle): start from where the arm is, not from where it was told to be.
+            self.reference.restart(*self._measured, self._tau)
+
+    def regulate_now(self, position: Sequence[float], rotation: np.ndarray) -> None:
+        """A step reference: hold this pose from the next cycle, with no planned path, so eq.
+        (11) and (13) act on the whole error at once (the paper's regulation; tests)."""
+        position = np.asarray(position, dtype=float)
+        self.reference.set_plan([(position, rotation)], self._tau)
+        self.reference.restart(position, rotation, self._tau)
+        self._restart = False
+
+    def set_waypoints(self, positions: np.ndarray, rotation: np.ndarray, loop: bool = True,
+                      dwell: float = 0.0) -> None:
+        targets = [(p, rotation) for p in np.asarray(positions, dtype=float).reshape(-1, 3)]
+        self.reference.set_plan(targets, self._tau, loop, dwell)
+
+    def pause(self) -> None:
+        self._paused = True
+
+    def halt(self) -> None:
+        self._halted = True
+
+    def resume(self) -> None:
+        """Leave pause and halt; the reference restarts from the measured pose."""
+        if self._paused or self._halted:
+            self._restart = True
+        self._paused = False
+        self._halted = False
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    @property
+    def halted(self) -> bool:
+        return self._halted
+
+    @property
+    def last_command(self) -> np.ndarray:
+        return self._u_prev.copy()
+
+    def _set_previous(self, u: np.ndarray, task: np.ndarray | None = None,
+                      null: np.ndarray | None = None) -> None:
+        self._u_prev = u
+        self._task_prev = u if task is None else task  # a ramp counts as task motion
+        self._null_prev = np.zeros(self.n) if null is None else null
+
+    # the cycle ------------------------------------------------------------------------------
+    def full_configuration(self, theta: np.ndarray) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape == (self.robot.nq,):
+            return theta
+        return self.robot.with_controlled(self.q_template, theta)
+
+    def step(self, theta: np.ndarray | None, obstacles: ObstacleSet | None, t: float,
+             theta_time: float | None = None) -> ControlOutput:
+        """One control cycle at time ``t`` (s).
+
+        ``theta``: the controlled joints (n,) or the full configuration (nq,), measured at
+        ``theta_time`` (default ``t``); None when no joint state has arrived yet.
+        ``obstacles``: the newest obstacle set (its ``time`` on the same clock) or None.
+        """
+        cfg = self.cfg
+        t = float(t)
+        dt = self.period if self._t_prev is None else min(max(t - self._t_prev, 0.0),
+                                                           10.0 * self.period)
+        self._t_prev = t
+        flags = StatusFlags.NONE
+        if self._halted:
+            flags |= StatusFlags.HALTED
+        if self._paused:
+            flags |= StatusFlags.PAUSED
+
+        # 1. joint state
+        reason = ''
+        q = None
+        if theta is None:
+            reason = 'no joint state yet'
+        else:
+            arr = np.asarray(theta, dtype=float)
+            if arr.shape not in ((self.n,), (self.robot.nq,)):
+                reason = f'joint state has {arr.shape[0]} values'
+            elif not np.isfinite(arr).all():
+                reason = 'joint state not finite'
+            else:
+                age = 0.0 if theta_time is None else t - float(theta_time)
+                if age > cfg.safety.joint_state_timeout_cycles * self.period:
+                    reason = f'joint state {age * 1e3:.1f} ms old'
+                else:
+                    q = self.full_configuration(arr)
+        if q is None:
+            self._set_previous(np.zeros(self.n))
+            self._restart = True
+            flags |= StatusFlags.JOINT_STATE_STALE
+            return ControlOutput(t, np.zeros(self.n), status_of(flags), flags, reason)
+        theta_c = self.robot.controlled(q)
+
+        # 1b. obstacle data
+        stale = obstacles is None or obstacles.age(t) > cfg.safety.obstacle_timeout
+        speed = 1.0
+        stop_for_stale = False
+        if stale:
+            flags |= StatusFlags.OBSTACLE_STALE
+            reason = ('no obstacle data yet' if obstacles is None
+                      else f'obstacle data {obstacles.age(t) * 1e3:.0f} ms old')
+            if cfg.safety.stale_obstacle_action == 'stop':
+                stop_for_stale = True
+            else:
+                speed = min(1.0, cfg.safety.reduced_tool_speed / cfg.limits.max_tool_speed)
+
+        # 2. paused, halted, stopped: ramp to rest
+        if self._halted or self._paused or stop_for_stale:
+            u = ramp_to_zero(self._u_prev, theta_c, self.period, self.limits)
+            self._set_previous(u)
+            self._restart = True
+            if not reason:
+                reason = 'halted' if self._halted else 'paused'
+            return ControlOutput(t, u, status_of(flags), flags, reason)
+
+        # 3. kinematics
+        frame = self.points.evaluate(q)
+        if self._restart:
+            self.reference.restart(frame.tool_position, frame.tool_rotation, self._tau)
+            self._restart = False
+        # 4. reference
+        self._tau += speed * dt
+        ref = self.reference.sample(self._tau)
+        e_p = position_error(ref.position, frame.tool_position)
+        e_o = orientation_error(ref.rotation, frame.tool_rotation)
+        self._tracking_error = float(np.linalg.norm(e_p))
+        self._measured = (frame.tool_position, frame.tool_rotation)
+
+        # 5. obstacles
+        links = None
+        ee = None
+        if obstacles is not None and len(obstacles) and self._reach > 0.0:
+            query = np.vstack([frame.centres, frame.tool_position[None]])
+            dist, near = obstacles.nearest(query, self._reach)
+            if cfg.link_avoidance:
+                links = link_repulsion(self.points, frame, dist[:-1], near[:-1],
+                                       cfg.link_gain, cfg.link_eta_lim,
+                                       cfg.obstacles.min_distance)
+            if cfg.ee_avoidance:
+                ee = ee_repulsion(frame.tool_position, dist[-1], near[-1], cfg.ee_v_max,
+                                  cfg.ee_rho, cfg.ee_b)
+        if (links is not None and links.active) or (ee is not None and ee.active):
+            flags |= StatusFlags.AVOIDING
+
+        # 6. Cartesian law
+        v_c = pose_control(e_p, speed * ref.velocity, e_o, speed * ref.angular_velocity,
+                           cfg.kp, cfg.ko, None if ee is None else ee.f_r)
+        v_p, _ = clamp_norm(v_c[:3], speed * cfg.limits.max_tool_speed)
+        v_o, _ = clamp_norm(v_c[3:], speed * cfg.limits.max_tool_angular_speed)
+        v_c = np.concatenate([v_p, v_o])
+
+        # 7. weighted, damped pseudo-inverse and the null-space term
+        w = joint_weights(theta_c, self.limits.lower, self.limits.upper,
+                          cfg.limits.weight_max)
+        pinv = weighted_pseudo_inverse(frame.jacobian, w, cfg.singularity.threshold,
+                                       cfg.singularity.damping)
+        if pinv.damped:
+            flags |= StatusFlags.DECELERATING_SINGULARITY
+        u_task = pinv.solve(v_c)
+        if links is not None and links.active:
+            u_null = cfg.alpha * pinv.null_motion(links.sigma)
+        else:
+            u_null = np.zeros(self.n)
+
+        # 8. limits
+        limited = limit_command(u_task, u_null, self._task_prev, self._null_prev, theta_c,
+                                self.period, self.limits, speed,
+                                pinv.project(self._null_prev) if self._null_prev.any() else None)
+        up, down = self.limits.room(theta_c)
+        margin = self.limits.margin
+        if (np.any(up <= margin) or np.any(down <= margin) or limited.clamped.any()
+                or limited.position_bound.any()):
+            flags |= StatusFlags.JOINT_LIMIT
+        self._set_previous(limited.u, limited.task, limited.null)
+        return ControlOutput(t, limited.u.copy(), status_of(flags), flags, reason, frame, ref,
+                             e_p, e_o, v_c, u_task, u_null, links, ee, pinv.sigma_min,
+                             pinv.damping, speed, limited)

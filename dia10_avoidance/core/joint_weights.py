@@ -1,0 +1,63 @@
+"""Joint-limit weights of the weighted pseudo-inverse (eq. 8-9), finite at the limits.
+
+The performance criterion (Chan and Dubey, ref. [15] of the paper)
+
+    H(theta) = sum_i (theta_max,i - theta_min,i)^2
+                     / (4 (theta_max,i - theta_i) (theta_i - theta_min,i))
+
+is 1 per joint in the middle of its range and grows without bound at a limit. Its gradient is
+eq. (9),
+
+    dH/dtheta_i = (theta_max - theta_min)^2 (2 theta_i - theta_max - theta_min)
+                  / (4 (theta_i - theta_max)^2 (theta_i - theta_min)^2),
+
+and eq. (8) makes the diagonal weight W_ii = 1 + |dH/dtheta_i|: 1 at the middle of the range,
+infinite at a limit, so the joint's share of the motion in eq. (7), W^-1, goes to zero there.
+
+Pitfall (design.md): W_ii is infinite at the limit and the formula *decreases* again beyond
+it. Here W_ii is capped at ``weight_max`` and set to ``weight_max`` at or beyond a limit, so
+W stays finite and positive definite. Joints without finite limits have W_ii = 1.
+Units: theta in rad, dH/dtheta in 1/rad; W is dimensionless as in the paper.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def limit_criterion(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """H(theta), whose gradient is eq. (9); infinite at or beyond a limit."""
+    theta, lower, upper = (np.asarray(a, dtype=float) for a in (theta, lower, upper))
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    span = upper - lower
+    den = 4.0 * (upper - theta) * (theta - lower)
+    inside = (theta > lower) & (theta < upper)
+    if np.any(finite & ~inside):
+        return float('inf')
+    return float(np.sum(np.where(finite, span**2 / np.where(finite, den, 1.0), 0.0)))
+
+
+def limit_gradient(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """dH/dtheta_i of eq. (9) (1/rad); +-inf at a limit, 0 for joints without limits."""
+    theta, lower, upper = (np.asarray(a, dtype=float) for a in (theta, lower, upper))
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    lo = np.where(finite, lower, -1.0)
+    hi = np.where(finite, upper, 1.0)
+    num = (hi - lo) ** 2 * (2.0 * theta - hi - lo)
+    den = 4.0 * (theta - hi) ** 2 * (theta - lo) ** 2
+    with np.errstate(divide='ignore', invalid='ignore'):
+        grad = num / den
+    grad = np.where(den == 0.0, np.sign(num) * np.inf, grad)
+    return np.where(finite, grad, 0.0)
+
+
+def joint_weights(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                  weight_max: float = 1e4) -> np.ndarray:
+    """Diagonal of W (eq. 8): 1 + |dH/dtheta_i|, capped at ``weight_max`` and equal to it at
+    or beyond a limit."""
+    theta, lower, upper = (np.asarray(a, dtype=float) for a in (theta, lower, upper))
+    with np.errstate(invalid='ignore'):
+        w = 1.0 + np.abs(limit_gradient(theta, lower, upper))
+    outside = ((theta <= lower) | (theta >= upper)) & np.isfinite(lower) & np.isfinite(upper)
+    w = np.where(outside | ~np.isfinite(w), weight_max, w)
+    return np.minimum(w, weight_max)

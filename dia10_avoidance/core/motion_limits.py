@@ -1,0 +1,142 @@
+"""Joint velocity and acceleration limits and the position-limit guard, applied per cycle.
+
+The command of a cycle is u = u_task + u_null (eq. 14: J_w^+ v_c and alpha J_w^# mu). Each
+cycle, with dt the control period and d_i^+ = theta_max,i - margin - theta_i,
+d_i^- = theta_i - theta_min,i - margin the room left to each (soft) limit:
+
+1. The box [lo, hi] of allowed joint velocities:
+       hi_i = min(s v_max,i, max(d_i^+, 0) / dt, sqrt(2 a_i max(d_i^+, 0)))
+   and the mirror for lo_i: the velocity limit (scaled by the speed factor s), no step past
+   the soft limit in one period, and never faster than the arm can brake in the room left.
+   The box always holds 0, so stopping is always allowed.
+2. Direction first: u_task is scaled uniformly into the box (the Cartesian direction of
+   J u is kept), then u_null is added with the largest factor in [0, 1] that stays inside
+   (secondary priority, as in eq. 14).
+3. Acceleration, task first: the task part moves from its previous value toward its
+   target along the straight line, as far as |delta u_i| <= a_i dt allows for every joint;
+   the null-space part does the same with what is left of each joint's budget. So the
+   tool keeps to its path while a self-motion speeds up or slows down (a plain blend of the
+   whole command would let the change of a fast null-space motion bend the task).
+4. Safety last: u is clamped into the box of step 1, so no joint is ever commanded past
+   its soft limit (theta + u dt <= theta_max - margin), whatever the previous command.
+
+Units: rad, rad/s, rad/s^2, s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    lower: np.ndarray  # (n,) rad, position limits
+    upper: np.ndarray  # (n,) rad
+    max_velocity: np.ndarray  # (n,) rad/s
+    max_acceleration: np.ndarray  # (n,) rad/s^2
+    margin: float  # rad kept from the position limits
+
+    def room(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Room (rad) left below the soft upper limit and above the soft lower limit."""
+        return self.upper - self.margin - theta, theta - self.lower - self.margin
+
+    def velocity_box(self, theta: np.ndarray, dt: float,
+                     speed_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """Step 1: the allowed velocities [lo, hi] (both hold 0) at ``theta``."""
+        up, down = self.room(theta)
+        up = np.maximum(up, 0.0)
+        down = np.maximum(down, 0.0)
+        vmax = speed_scale * self.max_velocity
+        brake = 2.0 * self.max_acceleration
+        hi = np.minimum(np.minimum(vmax, up / dt), np.sqrt(brake * up))
+        lo = -np.minimum(np.minimum(vmax, down / dt), np.sqrt(brake * down))
+        return lo, hi
+
+
+def largest_step(base: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """The largest s in [0, 1] with lo <= base + s step <= hi (``base`` inside the box)."""
+    s = 1.0
+    up = step > 0.0
+    if up.any():
+        s = min(s, float(((hi[up] - base[up]) / step[up]).min()))
+    down = step < 0.0
+    if down.any():
+        s = min(s, float(((lo[down] - base[down]) / step[down]).min()))
+    return max(0.0, s)
+
+
+@dataclass(frozen=True)
+class LimitedCommand:
+    u: np.ndarray  # (n,) the command, rad/s
+    task: np.ndarray  # (n,) its task part (after steps 2-3)
+    null: np.ndarray  # (n,) its null-space part
+    task_scale: float  # step 2 factor of u_task
+    null_scale: float  # step 2 factor of u_null
+    accel_scale: float  # step 3 fraction of the wanted change applied (1: not limited)
+    clamped: np.ndarray  # (n,) bool: step 4 changed the joint
+    position_bound: np.ndarray  # (n,) bool: the room to a limit, not the speed limit, cut it
+
+
+def limit_command(u_task: np.ndarray, u_null: np.ndarray, prev_task: np.ndarray,
+                  prev_null: np.ndarray, theta: np.ndarray, dt: float, limits: MotionLimits,
+                  speed_scale: float = 1.0,
+                  prev_null_projected: np.ndarray | None = None) -> LimitedCommand:
+    """Steps 1-4 of the module docstring; ``prev_*`` are the parts of the previous command.
+
+    ``prev_null_projected``: the previous null-space part projected on the *current* null
+    space; the null part first moves there (so the self-motion stays a self-motion as J
+    changes), then toward its target, both within the budget left by the task.
+    """
+    lo, hi = limits.velocity_box(theta, dt, speed_scale)
+    zero = np.zeros_like(u_task)
+    s_task = largest_step(zero, u_task, lo, hi)
+    base = s_task * u_task
+    s_null = largest_step(base, u_null, lo, hi) if np.any(u_null) else 0.0
+    # Step 3 with the task first: it gets the whole acceleration budget, the null-space
+    # part what is left of it, so a fast self-motion never bends the tool off its path.
+    budget = limits.max_acceleration * dt
+    task, s_a = accelerate(prev_task, base, limits.max_acceleration, dt)
+    left = np.maximum(budget - np.abs(task - prev_task), 0.0)
+    start = prev_null
+    if prev_null_projected is not None:
+        start, _ = _blend(prev_null, prev_null_projected, left)
+        left = np.maximum(left - np.abs(start - prev_null), 0.0)
+    null, s_n = _blend(start, s_null * u_null, left)
+    u = task + null
+    clamped_u = np.clip(u, lo, hi)
+    vmax = speed_scale * limits.max_velocity
+    wanted = u_task + u_null
+    bound = ((hi < vmax) & (wanted > hi)) | ((lo > -vmax) & (wanted < lo))
+    # What step 4 took off counts against the task part, so the parts add up to u.
+    return LimitedCommand(clamped_u, task + (clamped_u - u), null, s_task, s_null,
+                          min(s_a, s_n), clamped_u != u, bound)
+
+
+def _blend(start: np.ndarray, target: np.ndarray, budget: np.ndarray) -> tuple[np.ndarray, float]:
+    """start + s (target - start) with the largest s in [0, 1] keeping |change_i| <= budget_i."""
+    delta = target - start
+    size = np.abs(delta)
+    moving = size > 0.0
+    s = 1.0
+    if moving.any():
+        s = min(1.0, float((budget[moving] / size[moving]).min()))
+    return start + s * delta, s
+
+
+def accelerate(u_prev: np.ndarray, target: np.ndarray, max_acceleration: np.ndarray,
+               dt: float) -> tuple[np.ndarray, float]:
+    """Step 3: move from ``u_prev`` toward ``target`` within |delta u_i| <= a_i dt."""
+    return _blend(u_prev, target, max_acceleration * dt)
+
+
+def ramp_to_zero(u_prev: np.ndarray, theta: np.ndarray | None, dt: float,
+                 limits: MotionLimits) -> np.ndarray:
+    """Decelerate toward rest within the acceleration limit (pause, halt, stop); clamped into
+    the position box when theta is known."""
+    u, _ = accelerate(u_prev, np.zeros_like(u_prev), limits.max_acceleration, dt)
+    if theta is not None:
+        lo, hi = limits.velocity_box(theta, dt)
+        u = np.clip(u, lo, hi)
+    return u

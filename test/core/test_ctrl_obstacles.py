@@ -1,0 +1,76 @@
+"""The obstacle set: grouping points into obstacles, the per-cycle nearest query."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dia10_avoidance.core.obstacles import ObstacleSet, cluster_labels
+
+
+def blob(centre, count, spread, seed):
+    return np.asarray(centre) + np.random.default_rng(seed).normal(scale=spread,
+                                                                    size=(count, 3))
+
+
+def test_separated_blobs_are_separate_obstacles_and_touching_ones_are_one():
+    a = blob([0, 0, 0], 500, 0.02, 0)
+    b = blob([1, 0, 0], 300, 0.02, 1)
+    obs = ObstacleSet.build(np.vstack([a, b]), 1.5, cluster_tolerance=0.1)
+    assert len(obs) == 2 and obs.count == 800 and obs.time == 1.5
+    assert sorted(o.points.shape[0] for o in obs.obstacles) == [300, 500]
+    # A chain of points 5 cm apart is one obstacle.
+    chain = np.column_stack([np.arange(0, 1, 0.05), np.zeros(20), np.zeros(20)])
+    assert len(ObstacleSet.build(chain, 0.0, cluster_tolerance=0.1)) == 1
+
+
+def test_points_closer_than_the_tolerance_share_a_label_and_obstacles_are_apart():
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(0, 1, size=(400, 3))
+    tol = 0.08
+    labels = cluster_labels(pts, tol)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    close = d < tol
+    assert np.all(labels[:, None] == labels[None, :], where=close)
+    different = labels[:, None] != labels[None, :]
+    assert np.all(d[different] > tol)
+
+
+def test_beyond_max_obstacles_the_smallest_merge_and_no_point_is_lost():
+    pts = np.vstack([blob([i, 0, 0], 10 + i, 0.01, i) for i in range(8)])
+    obs = ObstacleSet.build(pts, 0.0, cluster_tolerance=0.1, max_obstacles=3)
+    assert len(obs) == 3
+    sizes = [o.points.shape[0] for o in obs.obstacles]
+    assert sum(sizes) == pts.shape[0]
+    assert sizes[:2] == [17, 16]  # the two largest kept as they are
+
+
+def test_nearest_matches_brute_force():
+    rng = np.random.default_rng(3)
+    clouds = [blob([0, 0, 0], 3000, 0.1, 4), blob([1.0, 0.5, 0], 20, 0.02, 5),
+              blob([0, 1.2, 0.3], 800, 0.05, 6)]
+    obs = ObstacleSet.build(np.vstack(clouds), 0.0)
+    query = rng.uniform(-0.5, 1.5, size=(60, 3))
+    limit = 0.5
+    dist, near = obs.nearest(query, limit)
+    assert dist.shape == (60, 3) and near.shape == (60, 3, 3)
+    for k, o in enumerate(obs.obstacles):
+        d = np.linalg.norm(query[:, None] - o.points[None], axis=2)
+        best = d.min(axis=1)
+        expected = np.where(best <= limit, best, np.inf)
+        np.testing.assert_allclose(dist[:, k], expected)
+        hit = np.isfinite(expected)
+        np.testing.assert_allclose(np.linalg.norm(near[hit, k] - query[hit], axis=1),
+                                   expected[hit])
+        assert np.all(np.isnan(near[~hit, k]))
+
+
+def test_empty_and_non_finite_input():
+    obs = ObstacleSet.build(np.zeros((0, 3)), 2.0)
+    assert len(obs) == 0 and obs.age(2.5) == pytest.approx(0.5)
+    dist, _ = obs.nearest(np.zeros((4, 3)), 1.0)
+    assert dist.shape == (4, 0)
+    pts = np.array([[0.0, 0, 0], [np.nan, 0, 0], [np.inf, 1, 1], [0.01, 0, 0]])
+    obs = ObstacleSet.build(pts, 0.0)
+    assert obs.count == 2 and len(obs) == 1
+    assert ObstacleSet.empty(3.0).time == 3.0
