@@ -32,7 +32,7 @@ away from the robot toward the camera). It is the stereographic image of the con
     b(o) = (1 - N . o) a + (a . o)(N - o),   ||b|| = 1 - N . o,
     s(o) = b / max(||b||, 0.1)                                                    (E7)
 
-so every horizontal approach (a . o = 0) escapes up, a vertical one horizontally, and only
+so every horizontal approach (a . o = 0) escapes up and a vertical one horizontally; only
 approaches within 26 deg of N have a weaker head-on side. A side given in the call (e.g.
 the previous escape side, to keep escaping the same way) replaces b by its projection
 normal to o. h makes the rotation vanish where e~ does, which keeps the law continuous.
