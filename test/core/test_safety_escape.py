@@ -200,7 +200,7 @@ def test_sweeps_through_every_special_case_are_continuous():
     up = np.array([0.0, 0.0, 1.0])
     # the obstacle direction swept through head-on, from the side opposite the preferred
     # one (where h of (E6) vanishes) to the preferred side
-    alphas = np.linspace(-0.6, 0.6, 20001)
+    alphas = np.linspace(-0.6, 0.6, 4001)
     outs = [escape_velocity(F_R, 1.6 * unit(N * math.cos(a) + up * math.sin(a)), CFG,
                             f_r_dot=FAST_GROWTH) for a in alphas]
     assert _max_step(outs) < 2e-3
@@ -212,12 +212,12 @@ def test_sweeps_through_every_special_case_are_continuous():
     assert _max_step(outs) < 2e-3
     # the obstacle speed through V, the growth rate through 0, |f_r| through 0
     outs = [escape_velocity(F_R, s * N, CFG, f_r_dot=FAST_GROWTH)
-            for s in np.linspace(0.2, 0.5, 20001)]
+            for s in np.linspace(0.2, 0.5, 4001)]
     assert _max_step(outs) < 1e-2  # arccos(V / s) has a square-root onset at s = V
-    outs = [escape_velocity(F_R, 1.6 * N, CFG, f_r_dot=g * N) for g in np.linspace(-1, 1, 20001)]
+    outs = [escape_velocity(F_R, 1.6 * N, CFG, f_r_dot=g * N) for g in np.linspace(-1, 1, 4001)]
     assert _max_step(outs) < 2e-3
     outs = [escape_velocity(k * N, 1.6 * N, CFG, f_r_dot=FAST_GROWTH)
-            for k in np.linspace(-0.01, 0.01, 20001)]
+            for k in np.linspace(-0.01, 0.01, 4001)]
     assert _max_step(outs) < 2e-3
 
 
