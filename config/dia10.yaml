@@ -42,6 +42,48 @@ controller:
     ee_b: 9.0                    # b
     goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1, m
     goal_orientation: [0.0, 0.0, 0.0, 1.0]   # R0 = I as [x, y, z, w]
+    link_avoidance: true         # null-space link repulsion (eq. 14-17)
+    ee_avoidance: true           # end-effector repulsion (eq. 18-22)
+    realtime_priority: 0         # SCHED_FIFO priority of the loop, 0 = normal scheduling
+    marker_rate_hz: 10.0         # Hz, ~/markers (0 = none)
+    diagnostics_rate_hz: 1.0     # Hz
+    status_rate_hz: 10.0         # Hz, ~/status also on every change
+    limits:
+      velocity_scale: 1.0        # of the URDF joint velocity limits
+      max_acceleration: [10.0]   # rad/s^2, one for all joints or one per joint
+      position_margin: 0.02      # rad kept from every URDF position limit
+      max_tool_speed: 0.5        # m/s
+      max_tool_angular_speed: 1.0  # rad/s
+      weight_max: 10000.0        # cap of W_ii (eq. 8)
+    singularity:
+      threshold: 0.05            # sigma_min of J W^-1/2 where damping starts
+      damping: 0.05              # lambda_max at sigma_min = 0
+    safety:
+      joint_state_timeout_cycles: 5   # older joint state: zero command
+      obstacle_timeout: 0.15     # s, older (or no) obstacle data is stale
+      stale_obstacle_action: slow     # slow | stop
+      reduced_tool_speed: 0.25   # m/s with stale obstacle data
+    obstacles:
+      cluster_tolerance: 0.1     # m, touching voxels of this size are one obstacle
+      max_obstacles: 16
+      min_distance: 0.01         # m, floor of eta (fields finite inside a sphere)
+    reference:
+      mode: regulation           # regulation (Experiment 1) | waypoints (Experiment 2)
+      # Experiment 2: a 0.2 m square in the plane x = 0.816 m around p0 (x, y, z per point)
+      waypoints: [0.816, 0.556, 1.237, 0.816, 0.756, 1.237,
+                  0.816, 0.756, 1.437, 0.816, 0.556, 1.437]
+      dwell: 0.5                 # s at each way-point
+      loop: true
+      speed: 0.15                # m/s, peak of a planned segment
+      acceleration: 0.5          # m/s^2
+      angular_speed: 0.5         # rad/s
+      angular_acceleration: 1.0  # rad/s^2
+      replan_error: 0.01         # m: a new goal starts from the measured pose beyond this
+    topics:
+      command: forward_velocity_controller/commands
+      joint_states: joint_states
+      obstacles: obstacles/points
+      goal: goal_pose
 
 depth_ingest:
   ros__parameters:

@@ -38,6 +38,11 @@ class LoopStats:
             self.compute.append(compute_ms)
             self.lateness.append(late_ms)
 
+    def samples(self) -> tuple[list[float], list[float], list[float]]:
+        """Copies of the period, compute and lateness samples (ms), taken under the lock."""
+        with self._lock:
+            return list(self.periods), list(self.compute), list(self.lateness)
+
     def summary(self) -> dict[str, float]:
         with self._lock:
             periods = np.array(self.periods) if self.periods else np.zeros(1)

@@ -1,0 +1,352 @@
+"""controller: the 500 Hz reactive controller of the paper (eq. 7-22), docs/controller.md.
+
+The control loop runs in its own thread on absolute monotonic deadlines (``rate_hz``,
+optionally SCHED_FIFO with ``realtime_priority``). ROS callbacks only hand the newest data
+to it: joint_states (the controlled joints picked by name), obstacles/points (PointCloud2 in
+the base frame, grouped and indexed once per cloud) and goal_pose (PoseStamped in the base
+frame, reached along a smooth path). Each cycle it steps the core ReactiveController and
+publishes the joint velocity command (std_msgs/Float64MultiArray, rad/s, in
+robot.controlled_joints order) on forward_velocity_controller/commands.
+
+Status (std_msgs/Int8 on ~/status, on change and at ``status_rate_hz``): 0 normal,
+1 avoiding, 2 decelerating near a singularity, 3 at a joint limit, 4 obstacle data stale,
+5 joint state stale, 6 paused, 7 halted. Services: ~/pause (std_srvs/SetBool: true pauses,
+false resumes from pause or halt) and ~/stop (std_srvs/Trigger: halt, latched). Safe
+behaviour: joint state older than safety.joint_state_timeout_cycles cycles, or not
+finite, gives a zero command; obstacle data older than safety.obstacle_timeout (or none yet)
+slows the arm to safety.reduced_tool_speed or stops it (safety.stale_obstacle_action).
+Diagnostics on /diagnostics (loop period p50/p99/max, period error, late cycles, compute
+time, dropped messages); RViz markers on ~/markers (control spheres, nearest-obstacle
+vectors, the repulsive velocity). A malformed message is dropped with a throttled warning
+and counted.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import contextlib
+import sys
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PoseStamped
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import ColorRGBA, Float64MultiArray, Int8
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..core.config import urdf_xml
+from ..core.controller import ControlOutput, ReactiveController
+from ..core.controller_config import ControllerConfig
+from ..core.controller_status import ControllerStatus, flag_names
+from ..core.kinematics import RobotModel, quaternion_to_matrix
+from ..core.loop_timing import loop_timing
+from ..core.obstacles import ObstacleSet
+from ._messages import JointPicker, MessageError, cloud_to_xyz
+from ._params import declare_config
+from ._realtime import LoopStats, PeriodicThread
+from ._runner import run
+
+# Python threads share one interpreter lock; a callback holding it delays the control
+# thread by up to the switch interval (5 ms by default). 0.2 ms keeps that below a period.
+_SWITCH_INTERVAL = 0.0002
+_LEVEL = {
+    ControllerStatus.NORMAL: DiagnosticStatus.OK,
+    ControllerStatus.AVOIDING: DiagnosticStatus.OK,
+    ControllerStatus.DECELERATING_SINGULARITY: DiagnosticStatus.WARN,
+    ControllerStatus.JOINT_LIMIT: DiagnosticStatus.WARN,
+    ControllerStatus.OBSTACLE_STALE: DiagnosticStatus.WARN,
+    ControllerStatus.JOINT_STATE_STALE: DiagnosticStatus.ERROR,
+    ControllerStatus.PAUSED: DiagnosticStatus.WARN,
+    ControllerStatus.HALTED: DiagnosticStatus.WARN,
+}
+
+
+class Controller(Node):
+    def __init__(self) -> None:
+        super().__init__('controller')
+        robot_cfg, cfg = declare_config(self, ControllerConfig)
+        self.cfg: ControllerConfig = cfg
+        self.base_frame = robot_cfg.base_frame
+        model = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
+                                            robot_cfg.tool_frame, robot_cfg.base_frame)
+        q_template = model.neutral()
+        q_template[model.joint_index(robot_cfg.joints)] = robot_cfg.start_configuration
+        self.ctrl = ReactiveController(model, cfg, robot_cfg.sphere_spacing, q_template)
+        self.picker = JointPicker(robot_cfg.controlled_joints)
+        self.period = 1.0 / cfg.rate_hz
+        sys.setswitchinterval(_SWITCH_INTERVAL)
+
+        # Hand-over between the ROS callbacks and the control thread.
+        self._lock = threading.Lock()
+        self._theta: tuple[np.ndarray, float] | None = None
+        self._obstacles: ObstacleSet | None = None
+        self._requests: deque = deque()
+        self.dropped = {'joint_states': 0, 'obstacles': 0, 'goal': 0}
+        self._last_out: ControlOutput | None = None
+        self._last_status: int | None = None
+        self._next_status = 0.0
+        self._realtime_said = False
+
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.cmd_pub = self.create_publisher(Float64MultiArray, cfg.topics.command, 1)
+        self.status_pub = self.create_publisher(Int8, '~/status', latched)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 1)
+        self.create_subscription(JointState, cfg.topics.joint_states, self._on_joints, 1)
+        self.create_subscription(PointCloud2, cfg.topics.obstacles, self._on_cloud, 1)
+        self.create_subscription(PoseStamped, cfg.topics.goal, self._on_goal, 10)
+        self.create_service(SetBool, '~/pause', self._on_pause)
+        self.create_service(Trigger, '~/stop', self._on_stop)
+        self.create_timer(1.0 / cfg.diagnostics_rate_hz, self._publish_diagnostics)
+        if cfg.marker_rate_hz > 0:
+            self.create_timer(1.0 / cfg.marker_rate_hz, self._publish_markers)
+
+        self.loop = PeriodicThread(self.period, self._cycle, name='controller',
+                                   realtime_priority=cfg.realtime_priority,
+                                   on_error=self._on_error)
+        self.loop.stats = LoopStats(cfg.stats_window)
+        self.context.on_shutdown(self.loop.stop)
+        self.loop.start()
+        self.get_logger().info(
+            f'{model.n} joints at {cfg.rate_hz:g} Hz, {len(self.ctrl.points)} control '
+            f'spheres; commands on {self.resolve_topic_name(cfg.topics.command)}, '
+            f'reference: {cfg.reference.mode}')
+
+    # ROS callbacks: hand over the newest data only --------------------------------------
+    def _on_joints(self, msg: JointState) -> None:
+        now = time.monotonic()
+        try:
+            theta = self.picker.positions(msg)
+        except MessageError as exc:
+            with self._lock:
+                self.dropped['joint_states'] += 1
+                if 'finite' in str(exc):  # a bad state must stop the arm at once
+                    self._theta = (np.full(len(self.picker.names), np.nan), now)
+            self.get_logger().warning(f'dropped joint_states: {exc}',
+                                      throttle_duration_sec=1.0)
+            return
+        with self._lock:
+            self._theta = (theta, now)
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        now = time.monotonic()
+        try:
+            if msg.header.frame_id not in ('', self.base_frame):
+                raise MessageError(f'frame {msg.header.frame_id!r} is not {self.base_frame!r}')
+            points = cloud_to_xyz(msg)
+        except MessageError as exc:
+            with self._lock:
+                self.dropped['obstacles'] += 1
+            self.get_logger().warning(f'dropped an obstacle cloud: {exc}',
+                                      throttle_duration_sec=1.0)
+            return
+        obs = self.cfg.obstacles
+        built = ObstacleSet.build(points, now, obs.cluster_tolerance, obs.max_obstacles)
+        with self._lock:
+            self._obstacles = built
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        p, o = msg.pose.position, msg.pose.orientation
+        position = np.array([p.x, p.y, p.z])
+        quat = np.array([o.x, o.y, o.z, o.w])
+        norm = float(np.linalg.norm(quat))
+        problem = None
+        if msg.header.frame_id not in ('', self.base_frame):
+            problem = f'frame {msg.header.frame_id!r} is not {self.base_frame!r}'
+        elif not (np.isfinite(position).all() and np.isfinite(quat).all()):
+            problem = 'not finite'
+        elif abs(norm - 1.0) > 0.01:
+            problem = f'quaternion norm {norm:.4f} is not 1'
+        if problem is not None:
+            with self._lock:
+                self.dropped['goal'] += 1
+            self.get_logger().warning(f'dropped a goal pose: {problem}',
+                                      throttle_duration_sec=1.0)
+            return
+        rotation = quaternion_to_matrix(quat)
+        with self._lock:
+            self._requests.append(('goal', position, rotation))
+        self.get_logger().info(f'new goal {np.round(position, 4).tolist()}')
+
+    def _on_pause(self, request: SetBool.Request, response: SetBool.Response):
+        with self._lock:
+            self._requests.append(('pause' if request.data else 'resume',))
+        response.success = True
+        response.message = 'pausing' if request.data else 'resuming'
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response):
+        with self._lock:
+            self._requests.append(('halt',))
+        response.success = True
+        response.message = 'halting; ~/pause false resumes'
+        self.get_logger().warning('halt requested')
+        return response
+
+    # the control thread ---------------------------------------------------------------------
+    def _cycle(self, now: float) -> None:
+        with self._lock:
+            theta = self._theta
+            obstacles = self._obstacles
+            requests = list(self._requests)
+            self._requests.clear()
+        ctrl = self.ctrl
+        for req in requests:
+            if req[0] == 'goal':
+                ctrl.set_goal(req[1], req[2])
+            elif req[0] == 'pause':
+                ctrl.pause()
+            elif req[0] == 'resume':
+                ctrl.resume()
+            elif req[0] == 'halt':
+                ctrl.halt()
+        if theta is None:
+            out = ctrl.step(None, obstacles, now)
+        else:
+            out = ctrl.step(theta[0], obstacles, now, theta[1])
+        self.cmd_pub.publish(Float64MultiArray(data=out.u.tolist()))
+        code = int(out.status)
+        if code != self._last_status or now >= self._next_status:
+            self.status_pub.publish(Int8(data=code))
+            self._next_status = now + 1.0 / self.cfg.status_rate_hz
+            if code != self._last_status:
+                self.get_logger().info(f'status {out.status.name}'
+                                       + (f' ({out.reason})' if out.reason else ''),
+                                       throttle_duration_sec=0.5)
+            self._last_status = code
+        self._last_out = out
+        if not self._realtime_said and self.cfg.realtime_priority > 0:
+            self._realtime_said = True
+            if self.loop.realtime_error:
+                self.get_logger().warning(f'{self.loop.realtime_error}; running on with '
+                                          'normal scheduling')
+            else:
+                self.get_logger().info(f'SCHED_FIFO priority {self.cfg.realtime_priority}')
+
+    def _on_error(self, exc: BaseException) -> None:
+        if not self.context.ok():
+            return
+        self.get_logger().error(f'control cycle failed: {exc!r}', throttle_duration_sec=1.0)
+        with contextlib.suppress(Exception):  # a failed cycle must not leave a command
+            self.cmd_pub.publish(Float64MultiArray(data=[0.0] * self.ctrl.n))
+
+    # diagnostics and markers (executor thread) ----------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        out = self._last_out
+        stats = self.loop.stats
+        values: dict[str, object] = {f'loop.{k}': v for k, v in stats.summary().items()}
+        periods, _, lateness = stats.samples()
+        values.update({f'loop.{k}': v for k, v in
+                       loop_timing(periods, lateness, self.period * 1e3).items()})
+        values['loop.errors'] = self.loop.errors
+        values['loop.realtime'] = (self.loop.realtime_error or
+                                   ('SCHED_FIFO' if self.loop.realtime_active else 'off'))
+        with self._lock:
+            values.update({f'dropped.{k}': v for k, v in self.dropped.items()})
+            obstacles = self._obstacles
+        level = DiagnosticStatus.STALE
+        message = 'no cycle yet'
+        if out is not None:
+            level = _LEVEL[out.status]
+            message = out.status.name + (f': {out.reason}' if out.reason else '')
+            values['status.code'] = int(out.status)
+            values['status.name'] = out.status.name
+            values['status.flags'] = ' '.join(flag_names(out.flags))
+            values['speed_scale'] = out.speed_scale
+            if out.frame is not None:
+                values['error.position_m'] = float(np.linalg.norm(out.position_error))
+                values['error.orientation'] = float(np.linalg.norm(out.orientation_error))
+                values['sigma_min'] = out.sigma_min
+                values['command.max_rad_s'] = float(np.abs(out.u).max())
+            if out.links is not None:
+                values['clearance.links_m'] = float(out.links.clearance.min())
+            if out.ee is not None:
+                values['clearance.tool_m'] = out.ee.clearance
+        if obstacles is not None:
+            values['obstacles.count'] = len(obstacles)
+            values['obstacles.points'] = obstacles.count
+            values['obstacles.age_s'] = obstacles.age(time.monotonic())
+        status = DiagnosticStatus(level=level, name='controller: control loop',
+                                  hardware_id='controller', message=message,
+                                  values=[KeyValue(key=k, value=_text(v))
+                                          for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+    def _publish_markers(self) -> None:
+        out = self._last_out
+        if out is None or out.frame is None:
+            return
+        stamp = self.get_clock().now().to_msg()
+        markers = MarkerArray()
+        # One SPHERE_LIST per sphere radius (a list has one scale).
+        radii = self.ctrl.points.radii
+        for marker_id, r in enumerate(np.unique(radii)):
+            m = Marker(ns='control_spheres', id=marker_id, type=Marker.SPHERE_LIST,
+                       action=Marker.ADD)
+            m.scale.x = m.scale.y = m.scale.z = float(2 * r)
+            m.color = ColorRGBA(r=0.2, g=0.6, b=1.0, a=0.35)
+            m.points = [_point(c) for c in out.frame.centres[radii == r]]
+            markers.markers.append(m)
+        lines = Marker(ns='nearest_obstacles', id=0, type=Marker.LINE_LIST, action=Marker.ADD)
+        lines.scale.x = 0.005
+        lines.color = ColorRGBA(r=1.0, g=0.5, b=0.0, a=1.0)
+        if out.links is not None:
+            for sphere, point in zip(out.links.spheres, out.links.points, strict=True):
+                lines.points += [_point(out.frame.centres[sphere]), _point(point)]
+        if out.ee is not None:
+            for point in out.ee.points:
+                lines.points += [_point(out.frame.tool_position), _point(point)]
+        markers.markers.append(lines)
+        arrow = Marker(ns='repulsion', id=0, type=Marker.ARROW, action=Marker.ADD)
+        arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.01, 0.02, 0.03
+        arrow.color = ColorRGBA(r=1.0, g=0.0, b=0.0, a=1.0)
+        f_r = np.zeros(3) if out.ee is None else out.ee.f_r
+        tip = out.frame.tool_position + f_r  # 1 m per m/s
+        arrow.points = [_point(out.frame.tool_position), _point(tip)]
+        if not np.any(f_r):
+            arrow.action = Marker.DELETE
+        markers.markers.append(arrow)
+        ref = Marker(ns='reference', id=0, type=Marker.SPHERE, action=Marker.ADD)
+        ref.scale.x = ref.scale.y = ref.scale.z = 0.02
+        ref.color = ColorRGBA(r=0.1, g=0.9, b=0.1, a=0.8)
+        if out.reference is not None:
+            ref.pose.position = _point(out.reference.position)
+        ref.pose.orientation.w = 1.0
+        markers.markers.append(ref)
+        for m in markers.markers:
+            m.header.frame_id = self.base_frame
+            m.header.stamp = stamp
+            if m.type != Marker.SPHERE:
+                m.pose.orientation.w = 1.0
+        self.marker_pub.publish(markers)
+
+    def close(self) -> None:
+        self.loop.stop()
+        if self.context.ok():
+            self.cmd_pub.publish(Float64MultiArray(data=[0.0] * self.ctrl.n))
+
+
+def _point(p: np.ndarray) -> Point:
+    return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+
+def _text(value: object) -> str:
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(value)
+
+
+def main(args=None) -> int:
+    return run(Controller, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,193 @@
+"""The controller node as a real process over Fast DDS, closed around mock_robot."""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState, PointCloud2, PointField
+from std_msgs.msg import Float64MultiArray, Int8
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
+
+from dia10_avoidance.core.controller_status import ControllerStatus as S
+from dia10_avoidance.core.robot_config import DIA10_JOINTS, DIA10_START
+from dia10_avoidance.nodes._messages import joint_state, xyz_to_cloud
+
+pytestmark = pytest.mark.ros
+CMD = 'forward_velocity_controller/commands'
+P0 = np.array([0.816, 0.656, 1.337])
+# Start away from p0: the controller must bring the tool there.
+_OFFSET = np.r_[0.1, -0.1, 0.08, 0.05, 0.1, 0.0, -0.1, 0.0, np.zeros(7)]
+OFFSET_START = [float(v) for v in np.array(DIA10_START) + _OFFSET]
+
+
+def tool_position(robot, msg: JointState) -> np.ndarray:
+    q = robot.neutral()
+    q[robot.joint_index(list(msg.name))] = msg.position
+    return robot.tool_pose(q)[0]
+
+
+def code_is(*codes):
+    return lambda m: m.data in [int(c) for c in codes]
+
+
+class CloudFeed:
+    """Publishes a cloud at 30 Hz from the test node (the camera), until stopped."""
+
+    def __init__(self, ros, points=None):
+        self.pub = ros.publisher(PointCloud2, 'obstacles/points')
+        self.points = np.zeros((0, 3)) if points is None else points
+        self.node = ros.node
+        self.timer = ros.node.create_timer(1 / 30, self._tick)
+
+    def _tick(self):
+        self.pub.publish(xyz_to_cloud(self.points, 'base_link',
+                                      self.node.get_clock().now().to_msg()))
+
+    def stop(self):
+        self.timer.cancel()
+
+
+def test_controller_and_mock_robot_reach_p0_hold_it_and_follow_a_new_goal(ros, robot):
+    profile = ros.profile({'mock_robot': {'initial_positions': OFFSET_START}})
+    states = ros.subscribe(JointState, 'joint_states')
+    status = ros.subscribe(Int8, 'controller/status')
+    markers = ros.subscribe(MarkerArray, 'controller/markers')
+    diags = ros.subscribe(DiagnosticArray, '/diagnostics')
+    feed = CloudFeed(ros)
+    robot_proc = ros.start('mock_robot', params_file=profile)
+    ctrl_proc = ros.start('controller', params_file=profile)
+    start = states.wait(timeout=30.0, what='joint_states')
+    assert np.linalg.norm(tool_position(robot, start) - P0) > 0.05
+    status.wait(code_is(S.NORMAL), timeout=30.0, what='status NORMAL')
+    near = states.wait(lambda m: np.linalg.norm(tool_position(robot, m) - P0) < 1e-3,
+                       timeout=30.0, what='the tool at p0')
+    # Hold it: 250 more states (0.5 s), every one within 1 mm.
+    states.clear()
+    held = states.wait_count(250, timeout=20.0)
+    errors = [np.linalg.norm(tool_position(robot, m) - P0) for m in held]
+    assert max(errors) < 1e-3, max(errors)
+    assert near is not None
+    # A new goal pose at run time.
+    goal = PoseStamped()
+    goal.header.frame_id = 'base_link'
+    target = P0 + np.array([0.0, -0.08, 0.05])
+    goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = target
+    goal.pose.orientation.w = 1.0
+    pub = ros.publisher(PoseStamped, 'goal_pose')
+    ros.wait_for_subscribers(pub)
+    pub.publish(goal)
+    states.wait(lambda m: np.linalg.norm(tool_position(robot, m) - target) < 1e-3,
+                timeout=30.0, what='the tool at the new goal')
+    # Markers and diagnostics beside the data.
+    m = markers.wait(lambda m: any(k.ns == 'control_spheres' for k in m.markers),
+                     timeout=10.0, what='markers')
+    assert sum(len(k.points) for k in m.markers if k.ns == 'control_spheres') == 26
+    d = diags.wait(lambda a: any(s.name == 'controller: control loop' for s in a.status)
+                   and any(v.key == 'loop.period_p99_ms' for s in a.status for v in s.values),
+                   timeout=10.0, what='controller diagnostics')
+    values = {v.key: v.value for s in d.status if s.name == 'controller: control loop'
+              for v in s.values}
+    for key in ('loop.period_p50_ms', 'loop.period_max_ms', 'loop.overruns',
+                'loop.compute_p99_ms', 'loop.period_error_ms_p99', 'loop.late_cycles'):
+        assert key in values
+    assert float(values['loop.cycles']) > 100  # timings themselves: dia10-bench controller
+    feed.stop()
+    assert ctrl_proc.alive() and robot_proc.alive()
+
+
+def test_status_reports_each_stale_data_case_and_pause_and_stop(ros):
+    status = ros.subscribe(Int8, 'controller/status')
+    commands = ros.subscribe(Float64MultiArray, CMD)
+    ctrl_proc = ros.start('controller')
+    # No joint state yet: stale, zero command.
+    status.wait(code_is(S.JOINT_STATE_STALE), timeout=30.0, what='JOINT_STATE_STALE')
+    cmd = commands.wait(timeout=10.0, what='a command')
+    assert len(cmd.data) == 8 and not any(cmd.data)
+    robot_proc = ros.start('mock_robot')
+    # Joint states but no obstacle data yet: counts as stale.
+    status.wait(code_is(S.OBSTACLE_STALE), timeout=30.0, what='OBSTACLE_STALE at start-up')
+    feed = CloudFeed(ros)
+    status.wait(code_is(S.NORMAL), timeout=15.0, what='NORMAL with fresh clouds')
+    feed.stop()  # the camera goes quiet: stale after 150 ms
+    status.wait(code_is(S.OBSTACLE_STALE), timeout=10.0, what='OBSTACLE_STALE')
+    feed = CloudFeed(ros)
+    status.wait(code_is(S.NORMAL), timeout=15.0, what='NORMAL again')
+    # Pause and resume, stop (latched) and resume.
+    assert ros.call(SetBool, 'controller/pause', SetBool.Request(data=True)).success
+    status.wait(code_is(S.PAUSED), timeout=10.0, what='PAUSED')
+    assert ros.call(SetBool, 'controller/pause', SetBool.Request(data=False)).success
+    status.wait(code_is(S.NORMAL), timeout=10.0, what='NORMAL after resume')
+    assert ros.call(Trigger, 'controller/stop', Trigger.Request()).success
+    status.wait(code_is(S.HALTED), timeout=10.0, what='HALTED')
+    commands.clear()
+    commands.wait(lambda m: not any(m.data), timeout=10.0, what='zero command when halted')
+    ros.call(SetBool, 'controller/pause', SetBool.Request(data=False))
+    status.wait(code_is(S.NORMAL), timeout=10.0, what='NORMAL after halt')
+    # The arm's joint states stop: zero command within a few cycles.
+    robot_proc.kill()
+    status.wait(code_is(S.JOINT_STATE_STALE), timeout=10.0, what='JOINT_STATE_STALE')
+    commands.clear()
+    commands.wait(lambda m: not any(m.data), timeout=10.0, what='zero command')
+    feed.stop()
+    assert ctrl_proc.alive()
+
+
+def test_bad_input_is_dropped_non_finite_state_stops_at_once_node_runs_on(ros):
+    status = ros.subscribe(Int8, 'controller/status')
+    commands = ros.subscribe(Float64MultiArray, CMD)
+    profile = ros.profile({'controller': {'realtime_priority': 10}})
+    proc = ros.start('controller', params_file=profile)
+    status.wait(timeout=30.0, what='status')
+    joints = ros.publisher(JointState, 'joint_states')
+    clouds = ros.publisher(PointCloud2, 'obstacles/points')
+    goals = ros.publisher(PoseStamped, 'goal_pose')
+    for pub in (joints, clouds, goals):
+        ros.wait_for_subscribers(pub)
+    stamp = ros.node.get_clock().now().to_msg()
+    good = joint_state(DIA10_JOINTS, np.array(DIA10_START), stamp)
+    feed = CloudFeed(ros)
+    timer = ros.node.create_timer(0.002, lambda: joints.publish(good))
+    status.wait(code_is(S.NORMAL), timeout=30.0, what='NORMAL')
+    timer.cancel()
+    # A non-finite joint state: zero command and JOINT_STATE_STALE at once.
+    bad = joint_state(DIA10_JOINTS, np.array(DIA10_START) * np.nan, stamp)
+    status.clear()
+    joints.publish(bad)
+    status.wait(code_is(S.JOINT_STATE_STALE), timeout=10.0, what='stale on NaN')
+    # Malformed cloud, goal and joint_states (missing joints): dropped, counted, node alive.
+    wrong = xyz_to_cloud(np.zeros((3, 3)), 'base_link', stamp)
+    wrong.fields = [PointField(name='x', offset=0, datatype=PointField.FLOAT64, count=1)]
+    clouds.publish(wrong)
+    other_frame = xyz_to_cloud(np.zeros((3, 3)), 'camera_link', stamp)
+    clouds.publish(other_frame)
+    goal = PoseStamped()
+    goal.header.frame_id = 'base_link'
+    goal.pose.orientation.w = 0.0
+    goals.publish(goal)  # zero quaternion
+    joints.publish(joint_state(DIA10_JOINTS[:4], np.zeros(4), stamp))
+    commands.clear()
+    commands.wait_count(100, timeout=10.0)
+    assert proc.alive()
+    out = proc.output()
+    for text in ('dropped an obstacle cloud', 'dropped a goal pose', 'dropped joint_states'):
+        assert text in out
+    assert 'SCHED_FIFO priority 10' in out  # granted or refused, it says so once
+    assert out.count('SCHED_FIFO priority 10') == 1
+    feed.stop()
+
+
+def test_bad_or_unknown_parameter_stops_the_node_naming_it(ros):
+    proc = ros.start('controller', params_file=ros.profile(
+        {'controller': {'safety.stale_obstacle_action': 'ignore'}}))
+    assert proc.wait(timeout=30.0) == 2
+    assert "'controller.safety.stale_obstacle_action' = 'ignore'" in proc.output()
+    proc = ros.start('controller', params_file=ros.profile(
+        {'controller': {'limits.max_acceleration': [1.0, 2.0]}}))
+    assert proc.wait(timeout=30.0) == 2
+    assert 'limits.max_acceleration' in proc.output()
+    proc = ros.start('controller', params_file=ros.profile({'controller': {'kpp': 1.0}}))
+    assert proc.wait(timeout=30.0) == 2
+    assert 'kpp' in proc.output() and 'unknown parameter' in proc.output()
