@@ -94,6 +94,49 @@ class BodyGeometry:
             out[s:s + _CHUNK] = d2.min(axis=0)
         return out
 
+    def classify(self, points: np.ndarray,
+                 influence: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Inside the padded body (eta' <= 0), within ``influence`` of it (0 < eta' <=
+        influence), and eta' of the latter points.
+
+        For spheres both tests are |p - c_k|^2 <= T_k for some k, i.e.
+        min_k([p, 1] . [-2 c_k, |c_k|^2 - T_k]) + |p|^2 <= 0: one 4 x 2k matrix product and
+        a minimum per point, no square root; eta' is then computed for the kept points only.
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        m = p.shape[0]
+        if self.method != 'spheres' or m == 0:
+            eta = self.distance(p)
+            body = eta <= 0.0
+            near = ~body & (eta <= influence)
+            return body, near, eta[near]
+        lo, hi = self.bounds()
+        centre = 0.5 * (lo + hi)
+        c = (self.a - centre).astype(np.float32)
+        cc = np.einsum('kj,kj->k', c, c)
+        k = len(self)
+        w = np.empty((2 * k, 4), dtype=np.float32)
+        w[:, :3] = np.vstack([-2.0 * c, -2.0 * c])
+        w[:k, 3] = cc - self.radii**2
+        w[k:, 3] = cc - (self.radii + influence) ** 2
+        body = np.empty(m, dtype=bool)
+        reach = np.empty(m, dtype=bool)
+        for s in range(0, m, _CHUNK):
+            x = np.empty((min(_CHUNK, m - s), 4), dtype=np.float32)
+            x[:, :3] = p[s:s + _CHUNK] - centre
+            x[:, 3] = 1.0
+            xx = np.einsum('mj,mj->m', x[:, :3], x[:, :3])
+            q = w @ x.T  # (2k, chunk)
+            body[s:s + _CHUNK] = q[:k].min(axis=0) + xx <= 0.0
+            reach[s:s + _CHUNK] = q[k:].min(axis=0) + xx <= 0.0
+        near = reach & ~body
+        eta = self.distance(p[near])
+        # float32 rounding at either boundary: the exact distance has the last word
+        body[np.flatnonzero(near)[eta <= 0.0]] = True
+        keep = (eta > 0.0) & (eta <= influence)
+        near[np.flatnonzero(near)[~keep]] = False
+        return body, near, eta[keep]
+
     def bounds(self, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned box holding every element grown by ``margin`` (m)."""
         r = (self.radii + margin)[:, None]
@@ -186,18 +229,15 @@ class BodyFilter:
         else:
             counts = np.ones(idx.size, dtype=np.intp)
         centres = pts[idx]
-        eta = geometry.distance(centres)
-        body = eta <= 0.0
-        near = ~body & (eta <= self.influence_range)
+        body, near, eta = geometry.classify(centres, self.influence_range)
         far += int(counts[~body & ~near].sum())
         keep = np.flatnonzero(near)
         capped = 0
         if keep.size > self.max_points:  # keep the points nearest to the robot
-            order = np.argpartition(eta[keep], self.max_points - 1)
+            order = np.argpartition(eta, self.max_points - 1)
             capped = int(counts[keep[order[self.max_points:]]].sum())
-            keep = keep[order[:self.max_points]]
-        out = centres[keep]
+            keep, eta = keep[order[:self.max_points]], eta[order[:self.max_points]]
         counts_out = FilterCounts(points_in=n, body=int(counts[body].sum()), out_of_range=far,
                                   capped=capped, kept=int(counts[keep].sum()),
                                   points_out=int(keep.size))
-        return FilterResult(out, eta[keep], counts_out)
+        return FilterResult(centres[keep], eta, counts_out)

@@ -25,12 +25,14 @@ cloud, a cloud in another frame, no joint state near the stamp, bad joint states
 from __future__ import annotations
 
 from functools import partial
+import threading
 import time
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 import numpy as np
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState, PointCloud2
@@ -43,6 +45,7 @@ from ..core.frame_counters import FrameCounters
 from ..core.joint_buffer import NS, JointBuffer
 from ..core.kinematics import RobotModel
 from ..core.perception_config import CloudFilterConfig
+from . import _blas_threads
 from ._messages import (
     JointPicker,
     MessageError,
@@ -62,6 +65,7 @@ _JOINT_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
 class CloudFilter(Node):
     def __init__(self) -> None:
         super().__init__('cloud_filter')
+        blas = _blas_threads.limit(1)  # small products: one thread (see _blas_threads)
         robot_cfg, cfg = declare_config(self, CloudFilterConfig)
         self.cfg: CloudFilterConfig = cfg
         self.frame_id = robot_cfg.base_frame
@@ -74,6 +78,7 @@ class CloudFilter(Node):
         self.q_template = model.neutral()  # URDF joints not in robot.joints stay at zero
         self.buffer = JointBuffer(model.nq, cfg.joint_buffer_duration,
                                   cfg.joint_state_tolerance)
+        self._buffer_lock = threading.Lock()
         self.counters = FrameCounters(REASONS)
         self.joint_states_in = 0
         self.joint_states_rejected = 0
@@ -83,20 +88,26 @@ class CloudFilter(Node):
         self.pub = self.create_publisher(PointCloud2, cfg.points_topic, QoSProfile(depth=5))
         self.marker_pub = self.create_publisher(MarkerArray, cfg.markers_topic, 2)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # Two executor threads (see main): joint states keep flowing into the buffer while a
+        # cloud is processed; clouds are handled one at a time, in their own group.
+        joints_group = MutuallyExclusiveCallbackGroup()
+        clouds_group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(JointState, cfg.joint_states_topic, self._on_joints,
-                                 _JOINT_QOS)
+                                 _JOINT_QOS, callback_group=joints_group)
         for source, topic in enumerate(cfg.cloud_topics):
             self.create_subscription(PointCloud2, topic, partial(self._on_cloud, source),
-                                     _CLOUD_QOS)
-        self.create_timer(cfg.diagnostics_period, self._publish_diagnostics)
+                                     _CLOUD_QOS, callback_group=clouds_group)
+        self.create_timer(cfg.diagnostics_period, self._publish_diagnostics,
+                          callback_group=joints_group)
         if cfg.markers_rate > 0:
-            self.create_timer(1.0 / cfg.markers_rate, self._publish_markers)
+            self.create_timer(1.0 / cfg.markers_rate, self._publish_markers,
+                              callback_group=joints_group)
         inputs = ', '.join(self.resolve_topic_name(t) for t in cfg.cloud_topics)
         self.get_logger().info(
             f'{inputs} -> {self.resolve_topic_name(cfg.points_topic)}: {cfg.method} '
             f'({len(self.filter.geometry(model.neutral()))} elements), padding '
             f'{cfg.padding:g} m, influence {cfg.influence_range:g} m, voxel '
-            f'{cfg.voxel_size:g} m, cap {cfg.max_points}')
+            f'{cfg.voxel_size:g} m, cap {cfg.max_points}; BLAS {blas}')
 
     # inputs -------------------------------------------------------------------------------
     def _on_joints(self, msg: JointState) -> None:
@@ -110,7 +121,8 @@ class CloudFilter(Node):
             return
         q = self.q_template.copy()
         q[self.q_index] = positions
-        self.buffer.push(stamp_to_ns(msg.header.stamp), q)
+        with self._buffer_lock:
+            self.buffer.push(stamp_to_ns(msg.header.stamp), q)
 
     def _drop(self, reason: str, text: str) -> None:
         self.counters.drop(reason, text)
@@ -130,9 +142,10 @@ class CloudFilter(Node):
             self._drop('malformed', str(exc))
             return
         stamp = stamp_to_ns(msg.header.stamp)
-        found = self.buffer.lookup(stamp)
-        if found is None:
+        with self._buffer_lock:
+            found = self.buffer.lookup(stamp)
             newest = self.buffer.newest_stamp
+        if found is None:
             age = 'no joint state received' if newest is None else \
                 f'newest joint state {(stamp - newest) / NS:+.3f} s from the stamp'
             self._drop('no_joint_state', f'no joint state within '
@@ -192,10 +205,12 @@ class CloudFilter(Node):
 
     def _publish_diagnostics(self) -> None:
         level, message, values = self.counters.report(self.cfg.diagnostics_period)
+        with self._buffer_lock:
+            out_of_order, resets = self.buffer.out_of_order, self.buffer.resets
         values += [('joint_states_in', str(self.joint_states_in)),
                    ('joint_states_rejected', str(self.joint_states_rejected)),
-                   ('joint_states_out_of_order', str(self.buffer.out_of_order)),
-                   ('joint_buffer_resets', str(self.buffer.resets))]
+                   ('joint_states_out_of_order', str(out_of_order)),
+                   ('joint_buffer_resets', str(resets))]
         status = DiagnosticStatus(
             level=bytes([level]), name=f'{self.get_fully_qualified_name()}: body filter',
             message=message, hardware_id=self.frame_id,
@@ -206,7 +221,7 @@ class CloudFilter(Node):
 
 
 def main(args=None) -> int:
-    return run(CloudFilter, args)
+    return run(CloudFilter, args, threads=2)
 
 
 if __name__ == '__main__':

@@ -42,6 +42,7 @@ from ..core.depth_projection import (
 from ..core.frame_counters import FrameCounters
 from ..core.kinematics import quaternion_to_matrix, rpy_to_matrix
 from ..core.perception_config import DepthIngestConfig
+from . import _blas_threads
 from ._messages import xyz_to_cloud
 from ._params import declare_config
 from ._runner import run
@@ -53,6 +54,7 @@ REASONS = ('encoding', 'step', 'data_length', 'size', 'size_mismatch', 'uncalibr
 class DepthIngest(Node):
     def __init__(self) -> None:
         super().__init__('depth_ingest')
+        blas = _blas_threads.limit(1)  # small products: one thread (see _blas_threads)
         robot_cfg, cfg = declare_config(self, DepthIngestConfig)
         self.cfg: DepthIngestConfig = cfg
         self.frame_id = robot_cfg.base_frame
@@ -76,7 +78,7 @@ class DepthIngest(Node):
         self.get_logger().info(
             f'{self.resolve_topic_name(cfg.image_topic)} -> '
             f'{self.resolve_topic_name(cfg.cloud_topic)} in {self.frame_id}; intrinsics '
-            f'from {source}; camera at {list(cfg.camera_position)} m')
+            f'from {source}; camera at {list(cfg.camera_position)} m; BLAS {blas}')
 
     # inputs -------------------------------------------------------------------------------
     def _on_info(self, msg: CameraInfo) -> None:
