@@ -103,7 +103,7 @@ class BodyGeometry:
         min_k([p, 1] . [-2 c_k, |c_k|^2 - T_k]) + |p|^2 <= 0: one 4 x 2k matrix product and
         a minimum per point, no square root; eta' is then computed for the kept points only.
         """
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        p = np.asarray(points).reshape(-1, 3)
         m = p.shape[0]
         if self.method != 'spheres' or m == 0:
             eta = self.distance(p)
@@ -116,14 +116,15 @@ class BodyGeometry:
         cc = np.einsum('kj,kj->k', c, c)
         k = len(self)
         w = np.empty((2 * k, 4), dtype=np.float32)
-        w[:, :3] = np.vstack([-2.0 * c, -2.0 * c])
+        w[:k, :3] = w[k:, :3] = -2.0 * c
         w[:k, 3] = cc - self.radii**2
         w[k:, 3] = cc - (self.radii + influence) ** 2
         body = np.empty(m, dtype=bool)
         reach = np.empty(m, dtype=bool)
+        centre32 = centre.astype(np.float32)
         for s in range(0, m, _CHUNK):
             x = np.empty((min(_CHUNK, m - s), 4), dtype=np.float32)
-            x[:, :3] = p[s:s + _CHUNK] - centre
+            np.subtract(p[s:s + _CHUNK], centre32, out=x[:, :3], casting='same_kind')
             x[:, 3] = 1.0
             xx = np.einsum('mj,mj->m', x[:, :3], x[:, :3])
             q = w @ x.T  # (2k, chunk)
