@@ -208,6 +208,13 @@ def test_bad_clouds_and_joint_states_are_dropped_reported_and_fusion_works(ros, 
     got = cloud_to_xyz(fused)
     got = got[np.argsort(got[:, 2])]
     np.testing.assert_allclose(got, np.vstack([near_a, near_b]), atol=1e-6)
+    # the figures of the last frame and the processing time are on /diagnostics
+    report = diags.wait(lambda m: _diag_value(m, 'last.points_out') == '2', timeout=10.0,
+                        what='diagnostics of the fused frame')
+    assert _diag_value(report, 'last.points_in') == '1'
+    assert _diag_value(report, 'last.body') == '0'
+    assert _diag_value(report, 'last.out_of_range') == '0'
+    assert float(_diag_value(report, 'processing_ms.p50')) > 0.0
     # capsule markers: a cylinder per link with length, spheres at the ends
     array = markers.wait(lambda m: len(m.markers) > 0, timeout=10.0, what='markers')
     lengths = [s.length for s in robot.shapes]

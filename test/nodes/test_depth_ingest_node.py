@@ -3,6 +3,7 @@ bad input dropped and reported with the node alive, the intrinsics override, bad
 
 from __future__ import annotations
 
+import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 
+from dia10_avoidance.core.kinematics import matrix_to_quaternion, rpy_to_matrix
 from dia10_avoidance.nodes._messages import cloud_to_xyz, stamp_to_ns
 
 pytestmark = pytest.mark.ros
@@ -153,7 +155,11 @@ def test_each_bad_input_is_dropped_reported_and_the_node_keeps_running(ros):
 
 
 def test_uncalibrated_camera_works_with_the_intrinsics_override(ros):
-    profile = ros.profile({'depth_ingest': {'intrinsics': [FX, FY, CX, CY]}})
+    """... and the orientation given as a quaternion replaces camera_rpy (set wrong here)."""
+    quat = matrix_to_quaternion(rpy_to_matrix(-math.pi / 2, 0.0, math.pi / 2))
+    profile = ros.profile({'depth_ingest': {'intrinsics': [FX, FY, CX, CY],
+                                            'camera_quaternion': [float(c) for c in quat],
+                                            'camera_rpy': [0.0, 0.0, 0.0]}})
     clouds = ros.subscribe(PointCloud2, 'obstacles/cloud_raw')
     info_pub = ros.publisher(CameraInfo, 'camera/depth/camera_info')
     image_pub = ros.publisher(Image, 'camera/depth/image_raw')
