@@ -80,6 +80,7 @@ class CloudFilter(Node):
                                   cfg.joint_state_tolerance)
         self._buffer_lock = threading.Lock()
         self.counters = FrameCounters(REASONS)
+        self._counters_lock = threading.Lock()  # cloud thread writes, diagnostics reads
         self.joint_states_in = 0
         self.joint_states_rejected = 0
         self.fusion = CloudFusion(len(cfg.cloud_topics), int(cfg.fusion_max_age * NS))
@@ -125,13 +126,15 @@ class CloudFilter(Node):
             self.buffer.push(stamp_to_ns(msg.header.stamp), q)
 
     def _drop(self, reason: str, text: str) -> None:
-        self.counters.drop(reason, text)
+        with self._counters_lock:
+            self.counters.drop(reason, text)
         self.get_logger().warning(f'dropped a cloud ({reason}): {text}',
                                   throttle_duration_sec=1.0)
 
     def _on_cloud(self, source: int, msg: PointCloud2) -> None:
         t0 = time.perf_counter()
-        self.counters.received()
+        with self._counters_lock:
+            self.counters.received()
         if msg.header.frame_id != self.frame_id:
             self._drop('frame', f'cloud in frame {msg.header.frame_id!r}, expected '
                        f'{self.frame_id!r} (no TF lookup is done)')
@@ -161,9 +164,11 @@ class CloudFilter(Node):
         self.pub.publish(xyz_to_cloud(out, self.frame_id, msg.header.stamp))
         self.geometry, self.geometry_stamp = geometry, msg.header.stamp
         c = result.counts
-        self.counters.published((time.perf_counter() - t0) * 1e3, points_in=c.points_in,
-                                body=c.body, out_of_range=c.out_of_range, capped=c.capped,
-                                points_out=out.shape[0], pose_offset_s=found.offset_s)
+        with self._counters_lock:
+            self.counters.published(
+                (time.perf_counter() - t0) * 1e3, points_in=c.points_in, body=c.body,
+                out_of_range=c.out_of_range, capped=c.capped, points_out=out.shape[0],
+                pose_offset_s=found.offset_s)
 
     # outputs ------------------------------------------------------------------------------
     def _publish_markers(self) -> None:
@@ -204,7 +209,8 @@ class CloudFilter(Node):
         self.marker_pub.publish(MarkerArray(markers=markers))
 
     def _publish_diagnostics(self) -> None:
-        level, message, values = self.counters.report(self.cfg.diagnostics_period)
+        with self._counters_lock:
+            level, message, values = self.counters.report(self.cfg.diagnostics_period)
         with self._buffer_lock:
             out_of_order, resets = self.buffer.out_of_order, self.buffer.resets
         values += [('joint_states_in', str(self.joint_states_in)),
