@@ -16,6 +16,8 @@ noise model (sim/kinect.py), as 16UC1; eight frames along the walk, cycled.
    images with no output. The nodes' RSS growth over the run is reported too.
 3. ``rss_growth_mb``: RSS of this process after ``--memory-frames`` frames in-process
    (with the PointCloud2 conversions of the nodes) minus after a warm-up.
+
+Also ``render_ms.<WxH>``: the ray caster's time per frame of the benchmark scene.
 """
 
 from __future__ import annotations
@@ -145,6 +147,24 @@ def frame_times(profile, robot, q, method: str, frames: int) -> dict:
         print(f'  {name}: ingest + filter p50 {out[name]["p50"]:.2f} ms, '
               f'p99 {out[name]["p99"]:.2f} ms ({out[name]["raw_points"]} raw points -> '
               f'{out[name]["obstacle_points"]} obstacle points)', flush=True)
+    return out
+
+
+def render_times(robot, q, frames: int) -> dict:
+    """ms per frame of the ray caster (sim/depth_render.py) for the benchmark scene."""
+    out = {}
+    for name, width in RESOLUTIONS.items():
+        cam = DepthCamera.kinect(width)
+        prims = robot_primitives(robot, q) + room(floor=True, back_wall_x=-1.5)
+        times = []
+        for k in range(frames):
+            person = standing_person(0.95 + 0.25 * (k % 8) / 7, -1.1 + 1.4 * (k % 8) / 7)
+            t0 = time.perf_counter()
+            cam.render(prims + person)
+            times.append((time.perf_counter() - t0) * 1e3)
+        out[name] = dict(_percentiles(times), frames=frames, primitives=len(prims) + 6)
+        print(f'  render {name}: p50 {out[name]["p50"]:.2f} ms, p99 {out[name]["p99"]:.2f} ms '
+              f'({len(prims) + 6} primitives)', flush=True)
     return out
 
 
@@ -413,7 +433,8 @@ def run(args: argparse.Namespace) -> dict:
     print(f'perception benchmark ({method}, load average {os.getloadavg()[0]:.2f}, BLAS: '
           f'{blas}):', flush=True)
     result: dict = {'method': method, 'blas_threads': blas,
-                    'frame_ms': frame_times(profile, robot, q, method, args.frames)}
+                    'frame_ms': frame_times(profile, robot, q, method, args.frames),
+                    'render_ms': render_times(robot, q, max(10, args.frames // 10))}
     if args.latency_frames > 0:
         node_profile = profile_path
         if args.method:
