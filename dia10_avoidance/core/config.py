@@ -104,8 +104,13 @@ def read_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
         doc = yaml.safe_load(path.read_text(encoding='utf-8'))
     except yaml.YAMLError as exc:
         raise ConfigError('<file>', str(path), f'valid YAML ({exc})') from None
+    return params_from_document(doc, str(path))
+
+
+def params_from_document(doc: Any, source: str = '<document>') -> dict[str, dict[str, Any]]:
+    """A parsed params-file document -> {node name: flat dotted parameters}."""
     if not isinstance(doc, Mapping):
-        raise ConfigError('<file>', str(path), 'a mapping of node names to ros__parameters')
+        raise ConfigError('<file>', source, 'a mapping of node names to ros__parameters')
     out: dict[str, dict[str, Any]] = {}
     for node, body in doc.items():
         if not isinstance(body, Mapping) or set(body) != {'ros__parameters'}:
@@ -127,7 +132,13 @@ def split_robot(flat: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]
 def load_profile(path: str | Path, check_urdf: bool = True) -> Profile:
     """Load and validate a whole profile; raises ConfigError naming the first bad value."""
     path = resolve(path)
-    raw = read_params_file(path)
+    return profile_from_params(read_params_file(path), str(path), check_urdf)
+
+
+def profile_from_params(raw: Mapping[str, Mapping[str, Any]], path: str = '<document>',
+                        check_urdf: bool = True) -> Profile:
+    """Validate {node name: flat parameters} (:func:`read_params_file`) into a Profile."""
+    raw = {node: dict(flat) for node, flat in raw.items()}
     sections = _sections()
     common = raw.pop(WILDCARD.lstrip('/'), {})
     robot_common, rest = split_robot(common)
