@@ -5,8 +5,9 @@ eq. (18) over thousands of points weights the direction by point count). A depth
 person holds thousands of points of *one* obstacle, so the points are grouped first:
 
 1. each point falls in a voxel of edge ``cluster_tolerance``;
-2. occupied voxels that touch (26-neighbourhood) are one obstacle (connected components of
-   the voxel adjacency graph, scipy.sparse.csgraph): points closer than the tolerance are
+2. occupied voxels that touch (26-neighbourhood, found by binary search of the 13 forward
+   neighbours' keys) are one obstacle (connected components of the voxel graph,
+   scipy.sparse.csgraph): points closer than the tolerance are
    always one obstacle, and two obstacles are always more than the tolerance apart;
 3. beyond ``max_obstacles`` the smallest obstacles merge into one, so no point is lost;
 4. each obstacle gets its own scipy cKDTree (one with only a few points is searched
@@ -82,7 +83,9 @@ class ObstacleSet:
             lo, hi = members.min(axis=0), members.max(axis=0)
             centre = 0.5 * (lo + hi)
             radius = float(np.sqrt(((members - centre) ** 2).sum(axis=1).max()))
-            obstacles.append(Obstacle(members, cKDTree(members), centre, radius))
+            # Unbalanced, non-compact trees build and answer faster for clouds like these.
+            tree = cKDTree(members, balanced_tree=False, compact_nodes=False)
+            obstacles.append(Obstacle(members, tree, centre, radius))
         return cls(tuple(obstacles), float(time), int(pts.shape[0]))
 
     def age(self, t: float) -> float:
@@ -130,15 +133,28 @@ class ObstacleSet:
         return bounds
 
 
+# The 13 "forward" neighbours of a voxel: with their opposites, the 26-neighbourhood.
+_FORWARD = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
+                     if (i, j, k) > (0, 0, 0)], dtype=np.int64)
+
+
 def cluster_labels(points: np.ndarray, tolerance: float) -> np.ndarray:
     """Obstacle label (0..K-1) of every point: connected touching voxels (see module doc)."""
-    keys = np.floor(points / tolerance).astype(np.int64)
-    voxels, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    if voxels.shape[0] == 1:
-        return np.zeros(points.shape[0], dtype=int)
-    pairs = cKDTree(voxels).query_pairs(r=np.sqrt(3.0) + 1e-6, p=2.0, output_type='ndarray')
+    cells = np.floor(points / tolerance).astype(np.int64)
+    cells -= cells.min(axis=0) - 1  # every neighbour index >= 0
+    dims = cells.max(axis=0) + 2
+    keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    voxels, inverse = np.unique(keys, return_inverse=True)
     n = voxels.shape[0]
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    if n == 1:
+        return np.zeros(points.shape[0], dtype=int)
+    # Every neighbour's coordinates lie in [0, dims): its key is exact, never wrapped.
+    offsets = (_FORWARD[:, 0] * dims[1] + _FORWARD[:, 1]) * dims[2] + _FORWARD[:, 2]
+    wanted = (voxels[None, :] + offsets[:, None]).ravel()  # (13 n,)
+    at = np.searchsorted(voxels, wanted)
+    at = np.minimum(at, n - 1)
+    hit = voxels[at] == wanted
+    src = np.tile(np.arange(n), len(offsets))[hit]
+    graph = coo_matrix((np.ones(src.shape[0]), (src, at[hit])), shape=(n, n))
     _, voxel_label = connected_components(graph, directed=False)
-    return voxel_label[inverse]
+    return voxel_label[inverse.reshape(-1)]

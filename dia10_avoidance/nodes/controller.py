@@ -1,12 +1,13 @@
 """controller: the 500 Hz reactive controller of the paper (eq. 7-22), docs/controller.md.
 
 The control loop runs in its own thread on absolute monotonic deadlines (``rate_hz``,
-optionally SCHED_FIFO with ``realtime_priority``). ROS callbacks only hand the newest data
-to it: joint_states (the controlled joints picked by name), obstacles/points (PointCloud2 in
-the base frame, grouped and indexed once per cloud) and goal_pose (PoseStamped in the base
-frame, reached along a smooth path). Each cycle it steps the core ReactiveController and
-publishes the joint velocity command (std_msgs/Float64MultiArray, rad/s, in
-robot.controlled_joints order) on forward_velocity_controller/commands.
+optionally SCHED_FIFO with ``realtime_priority``). It takes the newest joint_states itself
+each cycle (the controlled joints picked by name); ROS callbacks only hand over the newest
+obstacles/points (PointCloud2 in the base frame, grouped and indexed once per cloud) and
+goal_pose (PoseStamped in the base frame, reached along a smooth path). Each cycle it steps
+the core ReactiveController and publishes the joint velocity command
+(std_msgs/Float64MultiArray, rad/s, in robot.controlled_joints order) on
+forward_velocity_controller/commands.
 
 Status (std_msgs/Int8 on ~/status, on change and at ``status_rate_hz``): 0 normal,
 1 avoiding, 2 decelerating near a singularity, 3 at a joint limit, 4 obstacle data stale,
@@ -25,6 +26,8 @@ from __future__ import annotations
 
 from collections import deque
 import contextlib
+import gc
+import re
 import sys
 import threading
 import time
@@ -32,6 +35,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped
 import numpy as np
+import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import JointState, PointCloud2
@@ -89,6 +93,7 @@ class Controller(Node):
         self.dropped = {'joint_states': 0, 'obstacles': 0, 'goal': 0}
         self._last_out: ControlOutput | None = None
         self._last_status: int | None = None
+        self._logged: dict[tuple, float] = {}  # (code, reason) -> when last logged
         self._next_status = 0.0
         self._realtime_said = False
 
@@ -97,7 +102,16 @@ class Controller(Node):
         self.status_pub = self.create_publisher(Int8, '~/status', latched)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 1)
-        self.create_subscription(JointState, cfg.topics.joint_states, self._on_joints, 1)
+        # Joint states arrive at the loop rate: the control thread takes the newest one from
+        # the middleware each cycle. Through the executor each message costs ~0.4 ms of
+        # interpreter time (19 % CPU at 500 Hz, measured), all of it contending with the loop
+        # for the interpreter lock. The subscription sits on a helper node that no executor
+        # spins; its topic is resolved by this node, so remapping works as usual.
+        self._state_node = rclpy.create_node(
+            f'{self.get_name()}_joint_states', namespace=self.get_namespace(),
+            context=self.context, start_parameter_services=False, enable_rosout=False)
+        self._joint_sub = self._state_node.create_subscription(
+            JointState, self.resolve_topic_name(cfg.topics.joint_states), _never, 1)
         self.create_subscription(PointCloud2, cfg.topics.obstacles, self._on_cloud, 1)
         self.create_subscription(PoseStamped, cfg.topics.goal, self._on_goal, 10)
         self.create_service(SetBool, '~/pause', self._on_pause)
@@ -111,27 +125,42 @@ class Controller(Node):
                                    on_error=self._on_error)
         self.loop.stats = LoopStats(cfg.stats_window)
         self.context.on_shutdown(self.loop.stop)
+        # Everything built so far lives as long as the node: keep it out of the cyclic
+        # collector's full passes, which otherwise stall the loop for tens of ms.
+        gc.freeze()
         self.loop.start()
         self.get_logger().info(
             f'{model.n} joints at {cfg.rate_hz:g} Hz, {len(self.ctrl.points)} control '
             f'spheres; commands on {self.resolve_topic_name(cfg.topics.command)}, '
             f'reference: {cfg.reference.mode}')
 
-    # ROS callbacks: hand over the newest data only --------------------------------------
-    def _on_joints(self, msg: JointState) -> None:
-        now = time.monotonic()
+    # inputs: hand over the newest data only -------------------------------------------------
+    def _take_joint_state(self, now: float) -> None:
+        """Take the newest joint state from the middleware (control thread)."""
+        sub = self._joint_sub
+        got = None
+        with sub.handle:
+            for _ in range(4):  # depth 1: normally one message at most
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                if taken is None:
+                    break
+                got = taken
+        if got is None:
+            return
+        msg, info = got
+        received = int(info.get('received_timestamp', 0) or 0)
+        age = max(0.0, (time.time_ns() - received) * 1e-9) if received > 0 else 0.0
         try:
             theta = self.picker.positions(msg)
         except MessageError as exc:
             with self._lock:
                 self.dropped['joint_states'] += 1
-                if 'finite' in str(exc):  # a bad state must stop the arm at once
-                    self._theta = (np.full(len(self.picker.names), np.nan), now)
+            if 'finite' in str(exc):  # a bad state stops the arm at once
+                self._theta = (np.full(len(self.picker.names), np.nan), now)
             self.get_logger().warning(f'dropped joint_states: {exc}',
                                       throttle_duration_sec=1.0)
             return
-        with self._lock:
-            self._theta = (theta, now)
+        self._theta = (theta, now - min(age, 1.0))
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         now = time.monotonic()
@@ -191,8 +220,9 @@ class Controller(Node):
 
     # the control thread ---------------------------------------------------------------------
     def _cycle(self, now: float) -> None:
+        self._take_joint_state(now)
+        theta = self._theta
         with self._lock:
-            theta = self._theta
             obstacles = self._obstacles
             requests = list(self._requests)
             self._requests.clear()
@@ -215,10 +245,12 @@ class Controller(Node):
         if code != self._last_status or now >= self._next_status:
             self.status_pub.publish(Int8(data=code))
             self._next_status = now + 1.0 / self.cfg.status_rate_hz
-            if code != self._last_status:
+            what = (code, re.sub(r'[\d.]+', '#', out.reason))
+            if code != self._last_status and now - self._logged.get(what, -1.0) > 0.5:
+                # Every change is logged; one that flaps is said at most twice a second.
+                self._logged[what] = now
                 self.get_logger().info(f'status {out.status.name}'
-                                       + (f' ({out.reason})' if out.reason else ''),
-                                       throttle_duration_sec=0.5)
+                                       + (f' ({out.reason})' if out.reason else ''))
             self._last_status = code
         self._last_out = out
         if not self._realtime_said and self.cfg.realtime_priority > 0:
@@ -332,6 +364,11 @@ class Controller(Node):
         self.loop.stop()
         if self.context.ok():
             self.cmd_pub.publish(Float64MultiArray(data=[0.0] * self.ctrl.n))
+        self._state_node.destroy_node()
+
+
+def _never(_msg) -> None:  # the joint-state subscription is read by take, not callbacks
+    raise AssertionError('the joint-state subscription must not be spun')
 
 
 def _point(p: np.ndarray) -> Point:

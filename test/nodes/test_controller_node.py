@@ -6,6 +6,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
+from ros_harness import wait_until
 from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, Int8
 from std_srvs.srv import SetBool, Trigger
@@ -138,7 +139,8 @@ def test_status_reports_each_stale_data_case_and_pause_and_stop(ros):
 def test_bad_input_is_dropped_non_finite_state_stops_at_once_node_runs_on(ros):
     status = ros.subscribe(Int8, 'controller/status')
     commands = ros.subscribe(Float64MultiArray, CMD)
-    profile = ros.profile({'controller': {'realtime_priority': 10}})
+    diags = ros.subscribe(DiagnosticArray, '/diagnostics')
+    profile = ros.profile({'controller': {'realtime_priority': 10, 'diagnostics_rate_hz': 5.0}})
     proc = ros.start('controller', params_file=profile)
     status.wait(timeout=30.0, what='status')
     joints = ros.publisher(JointState, 'joint_states')
@@ -147,36 +149,40 @@ def test_bad_input_is_dropped_non_finite_state_stops_at_once_node_runs_on(ros):
     for pub in (joints, clouds, goals):
         ros.wait_for_subscribers(pub)
     stamp = ros.node.get_clock().now().to_msg()
-    good = joint_state(DIA10_JOINTS, np.array(DIA10_START), stamp)
+    state = {'msg': joint_state(DIA10_JOINTS, np.array(DIA10_START), stamp)}
     feed = CloudFeed(ros)
-    timer = ros.node.create_timer(0.002, lambda: joints.publish(good))
-    status.wait(code_is(S.NORMAL), timeout=30.0, what='NORMAL')
-    timer.cancel()
-    # A non-finite joint state: zero command and JOINT_STATE_STALE at once.
-    bad = joint_state(DIA10_JOINTS, np.array(DIA10_START) * np.nan, stamp)
-    status.clear()
-    joints.publish(bad)
+    timer = ros.node.create_timer(0.002, lambda: joints.publish(state['msg']))
+    status.wait(code_is(S.NORMAL, S.AVOIDING), timeout=30.0, what='NORMAL')
+    # Non-finite joint states (still arriving at 500 Hz): zero command and JOINT_STATE_STALE
+    # at once, for that reason.
+    state['msg'] = joint_state(DIA10_JOINTS, np.array(DIA10_START) * np.nan, stamp)
     status.wait(code_is(S.JOINT_STATE_STALE), timeout=10.0, what='stale on NaN')
+    commands.clear()
+    commands.wait(lambda m: not any(m.data), timeout=10.0, what='zero command')
+    diags.wait(lambda a: any(s.message == 'JOINT_STATE_STALE: joint state not finite'
+                             for s in a.status), timeout=10.0, what='the reason')
+    timer.cancel()
     # Malformed cloud, goal and joint_states (missing joints): dropped, counted, node alive.
+    feed.stop()  # the subscription keeps only the newest cloud: no good ones meanwhile
     wrong = xyz_to_cloud(np.zeros((3, 3)), 'base_link', stamp)
     wrong.fields = [PointField(name='x', offset=0, datatype=PointField.FLOAT64, count=1)]
-    clouds.publish(wrong)
     other_frame = xyz_to_cloud(np.zeros((3, 3)), 'camera_link', stamp)
-    clouds.publish(other_frame)
     goal = PoseStamped()
     goal.header.frame_id = 'base_link'
-    goal.pose.orientation.w = 0.0
-    goals.publish(goal)  # zero quaternion
-    joints.publish(joint_state(DIA10_JOINTS[:4], np.zeros(4), stamp))
+    goal.pose.orientation.w = 0.0  # zero quaternion
+    partial = joint_state(DIA10_JOINTS[:4], np.zeros(4), stamp)
+    for pub, msg, text in ((clouds, wrong, 'not a single float32'),
+                           (clouds, other_frame, "frame 'camera_link' is not 'base_link'"),
+                           (goals, goal, 'dropped a goal pose'),
+                           (joints, partial, 'joint_states lacks joints')):
+        wait_until(lambda pub=pub, msg=msg, text=text: pub.publish(msg) or text in proc.output(),
+                   10.0, text)
     commands.clear()
     commands.wait_count(100, timeout=10.0)
     assert proc.alive()
     out = proc.output()
-    for text in ('dropped an obstacle cloud', 'dropped a goal pose', 'dropped joint_states'):
-        assert text in out
     assert 'SCHED_FIFO priority 10' in out  # granted or refused, it says so once
     assert out.count('SCHED_FIFO priority 10') == 1
-    feed.stop()
 
 
 def test_bad_or_unknown_parameter_stops_the_node_naming_it(ros):

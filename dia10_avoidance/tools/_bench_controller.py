@@ -1,0 +1,288 @@
+"""controller: compute time per control cycle and the 500 Hz loop timing of the node.
+
+Compute time at 0 / 1k / 5k / 20k obstacle points; the loop of the real node, alone and
+with a CPU load in other processes.
+
+compute_ms.<points>: one ReactiveController.step (8 joints, the default control spheres, a
+synthetic person of that many points in range of the arm, re-indexed at 30 Hz as the node
+does in its callback) plus publishing the command with rclpy; index_ms: grouping and
+indexing one cloud (the callback's share, not in the loop). period_error_ms, late_cycles
+(woke > 1 ms after the deadline), loop_compute_ms: the controller node itself, in this
+process, for --duration seconds, closed around mock_robot (its own process) with a cloud
+feeder process publishing --loop-points points at 30 Hz. ``loaded``: the same with
+--load-processes busy processes. Loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on
+a private ROS_DOMAIN_ID.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+from pathlib import Path
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+from ..core.config import load_profile, urdf_xml
+from ..core.controller import ReactiveController
+from ..core.kinematics import RobotModel
+from ..core.loop_timing import loop_timing, percentiles
+from ..core.obstacles import ObstacleSet
+from ..core.resources import resolve
+
+POINT_COUNTS = (0, 1000, 5000, 20000)
+DEFAULT_PROFILE = 'package://dia10_avoidance/config/dia10.yaml'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--profile', default=DEFAULT_PROFILE, help='params-file profile')
+    parser.add_argument('--cycles', type=int, default=3000,
+                        help='control cycles timed per point count (default 3000)')
+    parser.add_argument('--points', type=int, nargs='+', default=list(POINT_COUNTS),
+                        help='obstacle point counts (default 0 1000 5000 20000)')
+    parser.add_argument('--duration', type=float, default=30.0,
+                        help='seconds of the 500 Hz node loop per run (default 30)')
+    parser.add_argument('--loop-points', type=int, default=5000,
+                        help='points of the cloud fed to the node at 30 Hz (default 5000)')
+    parser.add_argument('--load-processes', type=int, default=os.cpu_count() or 2,
+                        help='busy processes of the loaded run (default: one per CPU)')
+    parser.add_argument('--no-loaded', action='store_true', help='skip the loaded run')
+
+
+# a synthetic person near the arm at p0 ------------------------------------------------------
+def _capsule_surface(a, b, radius, count, rng) -> np.ndarray:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    axis = b - a
+    length = float(np.linalg.norm(axis))
+    u = axis / length
+    ref = np.array([1.0, 0, 0]) if abs(u[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = np.cross(u, ref)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    t = rng.uniform(-radius, length + radius, count)
+    phi = rng.uniform(0, 2 * np.pi, count)
+    r = np.where((t >= 0) & (t <= length), radius,
+                 np.sqrt(np.maximum(radius**2 - np.minimum(t, length - t) ** 2, 0.0)))
+    return (a + np.clip(t, 0, length)[:, None] * u + r[:, None] * np.cos(phi)[:, None] * e1
+            + r[:, None] * np.sin(phi)[:, None] * e2)
+
+
+def person_cloud(count: int, seed: int = 0, offset: np.ndarray | None = None) -> np.ndarray:
+    """``count`` points on a person standing in front of the arm, reaching toward the tool
+    (torso 0.26 m, hand 0.15 m from p0)."""
+    if count <= 0:
+        return np.zeros((0, 3))
+    rng = np.random.default_rng(seed)
+    parts = [((1.25, 0.60, 0.90), (1.25, 0.60, 1.50), 0.17, 0.55),  # torso
+             ((1.25, 0.60, 1.62), (1.25, 0.60, 1.68), 0.10, 0.10),  # head
+             ((1.15, 0.45, 1.42), (0.97, 0.55, 1.30), 0.05, 0.20),  # reaching arm
+             ((1.22, 0.78, 1.42), (1.20, 0.82, 1.05), 0.05, 0.15)]  # other arm
+    sizes = [round(share * count) for *_, share in parts]
+    sizes[0] += count - sum(sizes)
+    pts = np.vstack([_capsule_surface(a, b, r, n, rng)
+                     for (a, b, r, _), n in zip(parts, sizes, strict=True)])
+    return pts + (np.zeros(3) if offset is None else offset)
+
+
+# compute time per cycle ---------------------------------------------------------------------
+def _model(profile):
+    robot_cfg = profile.robot
+    robot = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
+                                        robot_cfg.tool_frame, robot_cfg.base_frame)
+    q = robot.neutral()
+    q[robot.joint_index(robot_cfg.joints)] = robot_cfg.start_configuration
+    return robot, q
+
+
+def compute_sweep(profile, counts, cycles: int, node) -> tuple[dict, dict]:
+    from std_msgs.msg import Float64MultiArray
+
+    pub = node.create_publisher(Float64MultiArray, 'bench/commands', 1)
+    robot, q0 = _model(profile)
+    cfg = profile['controller']
+    period = 1.0 / cfg.rate_hz
+    frame_every = max(1, round(cfg.rate_hz / 30.0))
+    compute, index = {}, {}
+    for count in counts:
+        ctrl = ReactiveController(robot, cfg, profile.robot.sphere_spacing, q0)
+        theta = robot.controlled(q0)
+        times, builds = [], []
+        obstacles = None
+        for k in range(cycles + 50):
+            t = k * period
+            if k % frame_every == 0:
+                # The person sways a little so the arm keeps reacting.
+                sway = np.array([0.03 * np.sin(2 * np.pi * 0.5 * t), 0.0, 0.0])
+                cloud = person_cloud(count, seed=k, offset=sway)
+                b0 = time.perf_counter()
+                obstacles = ObstacleSet.build(cloud, t, cfg.obstacles.cluster_tolerance,
+                                              cfg.obstacles.max_obstacles)
+                builds.append(time.perf_counter() - b0)
+            t0 = time.perf_counter()
+            out = ctrl.step(theta, obstacles, t)
+            pub.publish(Float64MultiArray(data=out.u.tolist()))
+            elapsed = time.perf_counter() - t0
+            if k >= 50:  # warm-up
+                times.append(elapsed * 1e3)
+            theta = theta + out.u * period
+        compute[str(count)] = _ms(percentiles(times, 'x'))
+        index[str(count)] = _ms(percentiles(np.array(builds) * 1e3, 'x'))
+        print(f'  compute {count:6d} points: p50 {compute[str(count)]["p50"]:.3f} ms, '
+              f'p99 {compute[str(count)]["p99"]:.3f} ms, max {compute[str(count)]["max"]:.3f}'
+              f' ms; index p50 {index[str(count)]["p50"]:.2f} ms', flush=True)
+    node.destroy_publisher(pub)
+    return compute, index
+
+
+def _ms(p: dict[str, float]) -> dict[str, float]:
+    return {k.rsplit('_', 1)[1]: v for k, v in p.items()}
+
+
+# the node's loop ----------------------------------------------------------------------------
+def loop_run(profile_path: str, duration: float, points: int, env: dict) -> dict:
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ..nodes._realtime import LoopStats
+    from ..nodes.controller import Controller
+
+    procs = [
+        subprocess.Popen([sys.executable, '-m', 'dia10_avoidance.nodes.mock_robot', '--ros-args',
+                          '--params-file', profile_path], env=env, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, start_new_session=True),
+        subprocess.Popen([sys.executable, '-m', __name__, '--feed', str(points)], env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True),
+    ]
+    node = Controller()
+    executor = SingleThreadedExecutor(context=node.context)  # as the node's main() runs it
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        deadline = time.monotonic() + 30.0  # wait for both inputs
+        while time.monotonic() < deadline:
+            out = node._last_out
+            if out is not None and out.frame is not None and node._obstacles is not None:
+                break
+            time.sleep(0.05)
+        else:
+            raise RuntimeError('the controller got no joint states or clouds in 30 s')
+        window = int(duration * node.cfg.rate_hz) + 10
+        node.loop.stats = LoopStats(window)
+        time.sleep(duration)
+        periods, compute, lateness = node.loop.stats.samples()
+        statuses = node._last_out.status.name
+    finally:
+        node.loop.stop()
+        executor.shutdown(timeout_sec=1.0)
+        node.close()
+        node.destroy_node()
+        for p in procs:
+            _stop(p)
+    result = loop_timing(periods, lateness, 1e3 / profile_rate(profile_path))
+    out = {'period_error_ms': {k: result[f'period_error_ms_{k}'] for k in ('p50', 'p99', 'max')},
+           'late_cycles': int(result['late_cycles']), 'cycles': len(lateness),
+           'loop_compute_ms': _ms(percentiles(compute, 'x')),
+           'period_ms': _ms(percentiles(periods, 'x')), 'status_at_end': statuses}
+    print(f'  loop {duration:g} s: period error p50 {out["period_error_ms"]["p50"]:.3f} ms, '
+          f'p99 {out["period_error_ms"]["p99"]:.3f} ms, max {out["period_error_ms"]["max"]:.2f}'
+          f' ms; late (> 1 ms) {out["late_cycles"]} of {out["cycles"]}; compute in loop p99 '
+          f'{out["loop_compute_ms"]["p99"]:.3f} ms', flush=True)
+    return out
+
+
+def profile_rate(path: str) -> float:
+    return load_profile(path)['controller'].rate_hz
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5.0)
+
+
+@contextlib.contextmanager
+def cpu_load(processes: int):
+    """``processes`` busy loops in their own processes (stopped by their pids)."""
+    procs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'],
+                              start_new_session=True) for _ in range(processes)]
+    try:
+        yield
+    finally:
+        for p in procs:
+            _stop(p)
+
+
+def run(args: argparse.Namespace) -> dict:
+    import rclpy
+
+    profile_path = str(resolve(args.profile))
+    profile = load_profile(profile_path)
+    domain = 150 + os.getpid() % 50
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env = dict(os.environ)
+    rclpy.init(args=['bench', '--ros-args', '--params-file', profile_path])
+    try:
+        bench_node = rclpy.create_node('bench_controller')
+        print(f'dia10-bench controller: {profile.robot.controlled_joints.__len__()} joints, '
+              f'{args.cycles} cycles per point count, loop {args.duration:g} s at '
+              f'{profile["controller"].rate_hz:g} Hz (ROS_DOMAIN_ID {domain})', flush=True)
+        result: dict = {}
+        result['compute_ms'], result['index_ms'] = compute_sweep(profile, args.points,
+                                                                 args.cycles, bench_node)
+        result.update(loop_run(profile_path, args.duration, args.loop_points, env))
+        if not args.no_loaded:
+            print(f' loaded: {args.load_processes} busy processes', flush=True)
+            with cpu_load(args.load_processes):
+                loaded: dict = {}
+                loaded['compute_ms'], loaded['index_ms'] = compute_sweep(
+                    profile, args.points, args.cycles, bench_node)
+                loaded.update(loop_run(profile_path, args.duration, args.loop_points, env))
+                loaded['load_processes'] = args.load_processes
+            result['loaded'] = loaded
+        bench_node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    result['settings'] = {'cycles': args.cycles, 'duration_s': args.duration,
+                          'loop_points': args.loop_points, 'cpus': os.cpu_count()}
+    return result
+
+
+def _feed(count: int) -> None:
+    """A cloud feeder process: the synthetic person at 30 Hz on obstacles/points."""
+    import rclpy
+    from sensor_msgs.msg import PointCloud2
+
+    from ..nodes._messages import xyz_to_cloud
+
+    rclpy.init()
+    node = rclpy.create_node('bench_cloud_feed')
+    pub = node.create_publisher(PointCloud2, 'obstacles/points', 1)
+    clouds = [person_cloud(count, seed=k) for k in range(8)]
+    state = {'k': 0}
+
+    def tick():
+        state['k'] += 1
+        pub.publish(xyz_to_cloud(clouds[state['k'] % len(clouds)], 'base_link',
+                                 node.get_clock().now().to_msg()))
+
+    node.create_timer(1 / 30, tick)
+    with contextlib.suppress(KeyboardInterrupt, Exception):
+        rclpy.spin(node)
+    rclpy.try_shutdown()
+
+
+if __name__ == '__main__' and len(sys.argv) == 3 and sys.argv[1] == '--feed':
+    _feed(int(sys.argv[2]))
+elif __name__ == '__main__':
+    raise SystemExit(f'{Path(__file__).name} is a suite of dia10-bench: '
+                     'dia10-bench controller --help')
