@@ -45,26 +45,20 @@ class MotionLimits:
     def velocity_box(self, theta: np.ndarray, dt: float,
                      speed_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """Step 1: the allowed velocities [lo, hi] (both hold 0) at ``theta``."""
-        up, down = self.room(theta)
-        up = np.maximum(up, 0.0)
-        down = np.maximum(down, 0.0)
+        up = np.maximum(self.upper - self.margin - theta, 0.0)
+        down = np.maximum(theta - self.lower - self.margin, 0.0)
         vmax = speed_scale * self.max_velocity
-        brake = 2.0 * self.max_acceleration
-        hi = np.minimum(np.minimum(vmax, up / dt), np.sqrt(brake * up))
-        lo = -np.minimum(np.minimum(vmax, down / dt), np.sqrt(brake * down))
-        return lo, hi
+        hi = np.minimum(np.minimum(vmax, up / dt), np.sqrt(2.0 * self.max_acceleration * up))
+        lo = np.minimum(np.minimum(vmax, down / dt),
+                        np.sqrt(2.0 * self.max_acceleration * down))
+        return -lo, hi
 
 
 def largest_step(base: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
     """The largest s in [0, 1] with lo <= base + s step <= hi (``base`` inside the box)."""
-    s = 1.0
-    up = step > 0.0
-    if up.any():
-        s = min(s, float(((hi[up] - base[up]) / step[up]).min()))
-    down = step < 0.0
-    if down.any():
-        s = min(s, float(((lo[down] - base[down]) / step[down]).min()))
-    return max(0.0, s)
+    room = np.where(step > 0.0, hi - base, lo - base)  # signed room along the step
+    ratio = np.divide(room, step, out=np.full_like(step, np.inf), where=step != 0.0)
+    return max(0.0, min(1.0, float(ratio.min())))
 
 
 @dataclass(frozen=True)
@@ -118,11 +112,9 @@ def _blend(start: np.ndarray, target: np.ndarray, budget: np.ndarray) -> tuple[n
     """start + s (target - start) with the largest s in [0, 1] keeping |change_i| <= budget_i."""
     delta = target - start
     size = np.abs(delta)
-    moving = size > 0.0
-    s = 1.0
-    if moving.any():
-        s = min(1.0, float((budget[moving] / size[moving]).min()))
-    return start + s * delta, s
+    ratio = np.divide(budget, size, out=np.full_like(size, np.inf), where=size > 0.0)
+    s = min(1.0, float(ratio.min()))
+    return (target, 1.0) if s >= 1.0 else (start + s * delta, s)
 
 
 def accelerate(u_prev: np.ndarray, target: np.ndarray, max_acceleration: np.ndarray,

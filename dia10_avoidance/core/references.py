@@ -103,10 +103,20 @@ class Segment:
         if s >= self.duration:
             return PoseSample.at_rest(self.target_position, self.target_rotation)
         p, v, a = evaluate_quintic(self.position, s)
+        if not self.rotates:
+            return PoseSample(p, v, a, self.rotation0, np.zeros(3))
         r, r_dot, _ = evaluate_quintic(self.rotation, s)
         exp_r = pin.exp3(r)
         omega = exp_r @ pin.Jexp3(r) @ r_dot  # J_l(r) r_dot
         return PoseSample(p, v, a, exp_r @ self.rotation0, omega)
+
+    @property
+    def rotates(self) -> bool:
+        cached = self.__dict__.get('_rotates')
+        if cached is None:
+            cached = bool(np.any(self.rotation))
+            object.__setattr__(self, '_rotates', cached)
+        return cached
 
 
 def plan_segment(start: PoseSample, position: np.ndarray, rotation: np.ndarray, tau: float,
@@ -198,9 +208,10 @@ class ReferenceGenerator:
 
     def _start_segment(self, start: PoseSample, tau: float) -> None:
         p, r = self._targets[self._index]
-        if (np.linalg.norm(p - start.position) < 1e-9 and np.linalg.norm(start.velocity) == 0
-                and np.linalg.norm(pin.log3(r @ start.rotation.T)) < 1e-9
-                and np.linalg.norm(start.angular_velocity) == 0):
+        # Already there (to a micrometre and a microradian) and at rest: hold, no segment.
+        if (np.linalg.norm(p - start.position) < 1e-6 and not np.any(start.velocity)
+                and np.linalg.norm(pin.log3(r @ start.rotation.T)) < 1e-6
+                and not np.any(start.angular_velocity)):
             self._segment = None
             self._rest = PoseSample.at_rest(p, r)
             self._wait_until = tau + self._dwell
