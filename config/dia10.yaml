@@ -151,13 +151,31 @@ mock_nx100:
     key_file: ''
     key_env: ''
 
-
 bag_player:
   ros__parameters:
     bag: ''                      # rosbag2 directory or .mcap/.db3 file: set it to replay
     rate: 1.0                    # playback speed factor
     loop: false
     publish_clock: false         # /clock for nodes with use_sim_time
+
+# The simulated Kinect (ray cast of the robot at its joint states, a scenario's people, the
+# room) for the live simulated cell (config/sim_cell.yaml) and the demo.
+sim_camera:
+  ros__parameters:
+    scenario_file: ''            # scenario YAML whose people are rendered ('' = nobody)
+    resolution: 320x240          # or 640x480 (Kinect v1 intrinsics for each)
+    rate_hz: 30.0                # Hz, absolute deadlines
+    camera_position: [2.25, 0.0, 0.96]                            # m, as depth_ingest
+    camera_rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]    # rad, optical frame
+    noise: true                  # z^2 noise, range gate, edge dropouts (sim/kinect.py)
+    seed: 0
+    min_range: 0.8               # m
+    max_range: 4.0               # m
+    frame_id: camera_depth_optical_frame
+    image_topic: camera/depth/image_raw          # 16UC1 mm, 0 = no reading
+    camera_info_topic: camera/depth/camera_info
+    joint_states_topic: joint_states
+    diagnostics_period: 1.0      # s
 
 # dia10-bringup (not a node): the nodes `dia10-bringup <profile>` starts from this file.
 bringup:

@@ -7,6 +7,7 @@ from .bringup_config import BringupConfig
 from .controller_config import ControllerConfig
 from .io_config import HscBridgeConfig, MockNx100Config, MockRobotConfig
 from .perception_config import CloudFilterConfig, DepthIngestConfig
+from .sim_config import SimCameraConfig
 
 SECTIONS: dict[str, type] = {
     'controller': ControllerConfig,
@@ -16,5 +17,6 @@ SECTIONS: dict[str, type] = {
     'hsc_bridge': HscBridgeConfig,
     'mock_nx100': MockNx100Config,
     'bag_player': BagPlayerConfig,
+    'sim_camera': SimCameraConfig,
     'bringup': BringupConfig,  # dia10-bringup, not a node: which nodes a profile starts
 }
