@@ -10,11 +10,12 @@ STAMP := $(VENV)/.installed
 ENTRY_DIRS := dia10_avoidance/nodes dia10_avoidance/tools
 PYTEST_ARGS ?=
 
-.PHONY: setup test lint bench clean help
+.PHONY: setup test demo lint bench clean help
 
 help:
 	@echo 'make setup   create .venv and install the pinned requirements and this package'
 	@echo 'make test    setup, ruff, then the pytest suite'
+	@echo 'make demo    setup, then the live simulated cell of Experiment 1 (~20 s), plots in out/demo'
 	@echo 'make lint    ruff only'
 	@echo 'make bench   run dia10-bench (all suites), JSON on the last line'
 
@@ -36,6 +37,12 @@ lint: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+# The live simulated cell (config/sim_cell.yaml) with a person walking up to the arm
+# (scenarios/demo_exp1.yaml): summary on stdout, plots in out/demo. DEMO_ARGS passes options.
+DEMO_ARGS ?=
+demo: $(STAMP)
+	$(VENV)/bin/dia10-demo $(DEMO_ARGS)
 
 bench: $(STAMP)
 	$(VENV)/bin/dia10-bench all

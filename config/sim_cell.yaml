@@ -1,0 +1,66 @@
+# The live simulated cell: sim_camera -> depth_ingest -> cloud_filter -> controller ->
+# mock_robot -> joint_states, all over DDS at real time.
+#
+#   dia10-bringup sim_cell            (Ctrl-C stops every node)
+#   dia10-demo                        (this profile with the Experiment 1 demo scenario)
+#
+# A ROS 2 params file; every value left out takes its schema default (the paper's figures,
+# the same as config/dia10.yaml). Topics are the defaults of the data flow in
+# shared/design.md: camera/depth/{image_raw,camera_info} -> obstacles/cloud_raw ->
+# obstacles/points -> forward_velocity_controller/commands -> joint_states.
+
+/**:
+  ros__parameters:
+    robot:
+      urdf_file: package://dia10_avoidance/urdf/dia10.urdf
+      base_frame: base_link
+      tool_frame: tool0
+      # q0 (rad): tool at p0 = [0.816, 0.656, 1.337] m with R0 = I; right arm parked.
+      start_configuration: [-1.011403867, 0.667953193, 0.55403575, -0.532525326,
+                            0.746978893, -0.211271758, -1.189476527, 0.815239505,
+                            0.0, 1.4, 0.0, 1.0, 0.0, 0.5, 0.0]
+
+bringup:
+  ros__parameters:
+    # Order: the robot first (joint_states), then the camera, perception, the controller.
+    nodes: [mock_robot, sim_camera, depth_ingest, cloud_filter, controller]
+    shutdown_timeout: 10.0
+
+mock_robot:
+  ros__parameters:
+    rate_hz: 500.0               # Hz
+    watchdog_cycles: 3
+
+sim_camera:
+  ros__parameters:
+    scenario_file: package://dia10_avoidance/scenarios/demo_exp1.yaml
+    resolution: 320x240          # the paper's depth stream
+    rate_hz: 30.0
+    camera_position: [2.25, 0.0, 0.96]                            # the paper's Kinect
+    camera_rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]
+    noise: true
+    seed: 1
+
+depth_ingest:
+  ros__parameters:
+    camera_position: [2.25, 0.0, 0.96]                            # as sim_camera
+    camera_rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]
+    decimation: 2                # 160 x 120 points per frame: enough at 2 cm voxels
+
+cloud_filter:
+  ros__parameters:
+    method: spheres
+    padding: 0.03                # m
+    influence_range: 0.6         # m
+    voxel_size: 0.02             # m
+
+controller:
+  ros__parameters:
+    rate_hz: 500.0
+    kp: 70.0
+    ko: 70.0
+    alpha: -0.01
+    goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1
+    goal_orientation: [0.0, 0.0, 0.0, 1.0]   # R0 = I
+    reference:
+      mode: regulation
