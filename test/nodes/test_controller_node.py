@@ -149,13 +149,20 @@ def test_bad_input_is_dropped_non_finite_state_stops_at_once_node_runs_on(ros):
     for pub in (joints, clouds, goals):
         ros.wait_for_subscribers(pub)
     stamp = ros.node.get_clock().now().to_msg()
-    state = {'msg': joint_state(DIA10_JOINTS, np.array(DIA10_START), stamp)}
+    # Joints in another order, with one the controller does not know: picked by name.
+    names = [*reversed(DIA10_JOINTS), 'gripper_joint']
+    positions = np.r_[np.array(DIA10_START)[::-1], 0.5]
+    state = {'msg': joint_state(names, positions, stamp)}
     feed = CloudFeed(ros)
     timer = ros.node.create_timer(0.002, lambda: joints.publish(state['msg']))
     status.wait(code_is(S.NORMAL, S.AVOIDING), timeout=30.0, what='NORMAL')
+    commands.clear()
+    # Picked right, the tool is at p0 and held there: no motion at all (a wrong pick would
+    # put the measured tool elsewhere and the controller would drive toward p0).
+    assert all(max(abs(v) for v in m.data) < 1e-3 for m in commands.wait_count(100))
     # Non-finite joint states (still arriving at 500 Hz): zero command and JOINT_STATE_STALE
     # at once, for that reason.
-    state['msg'] = joint_state(DIA10_JOINTS, np.array(DIA10_START) * np.nan, stamp)
+    state['msg'] = joint_state(names, positions * np.nan, stamp)
     status.wait(code_is(S.JOINT_STATE_STALE), timeout=10.0, what='stale on NaN')
     commands.clear()
     commands.wait(lambda m: not any(m.data), timeout=10.0, what='zero command')
