@@ -3,8 +3,8 @@
 # away. dia10-experiment runs it with and without avoidance (avoidance: false).
 name: exp1_regulation
 description: >
-  Regulation at p0 with R0 = I while a person walks up to the left arm from the front,
-  reaches for the tool with the right hand, and walks away again.
+  Regulation at p0 with R0 = I while a person walks up to the left arm from the robot's
+  right, reaches for the tool with the right hand, and walks away again.
 duration: 20.0
 seed: 1
 profile: package://dia10_avoidance/config/dia10.yaml
@@ -14,17 +14,21 @@ task:
   orientation: [0.0, 0.0, 0.0, 1.0]
 avoidance: {links: true, end_effector: true}
 people:
+  # Walks in from the robot's right, across the Kinect's view at x = 1.2 m (1.05 m from the
+  # camera, inside its range), stops in front of the left arm off the camera-to-tool line
+  # (so the reaching arm is seen, not hidden behind the body), reaches for the tool with
+  # the right hand, lowers it and walks back out of view.
   - name: operator
     start_time: 1.0
     speed: 1.0
     face: [0.816, 0.656]
     path:
-      - {x: 3.2, y: 0.2}
-      - {x: 1.3, y: 0.45, pause: 5.0}
-      - {x: 3.2, y: 0.2}
+      - {x: 1.2, y: -2.0}
+      - {x: 1.2, y: 0.1, pause: 6.0}
+      - {x: 1.2, y: -2.0}
     reach:
       - arm: right
-        start: 4.5
+        start: 5.0
         ramp: 0.8
         duration: 2.0
         target: [0.816, 0.656, 1.337]
