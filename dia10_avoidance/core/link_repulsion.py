@@ -50,16 +50,21 @@ class LinkRepulsion:
     """The link fields of one cycle."""
 
     sigma: np.ndarray  # (n,) sum of grad U (eq. 16), 1/rad units of gain / m
-    potential: float  # total U
     clearance: np.ndarray  # (links,) smallest eta' of each link to any obstacle (inf: none)
     pairs: np.ndarray  # (a, 2) active (link, obstacle) pairs
     spheres: np.ndarray  # (a,) sphere of each active pair
     points: np.ndarray  # (a, 3) nearest obstacle point of each active pair
     eta: np.ndarray  # (a,) eta' of each active pair
+    field: tuple[float, float, float] = (1.0, 1.0, 0.0)  # gain, eta_lim, min_distance
 
     @property
     def active(self) -> bool:
         return self.pairs.shape[0] > 0
+
+    @property
+    def potential(self) -> float:
+        """Total U of eq. (16) over the active pairs (computed on demand, not per cycle)."""
+        return float(link_potential(self.eta, *self.field).sum())
 
 
 def link_repulsion(points: ControlPoints, frame: ControlFrame, dist: np.ndarray,
@@ -96,12 +101,11 @@ def link_repulsion(points: ControlPoints, frame: ControlFrame, dist: np.ndarray,
     slope = link_potential_slope(e, gain, eta_lim, min_distance) * ok
     grads = frame.distance_gradients(sph, normals)
     sigma = slope @ grads
-    potential = float(link_potential(e, gain, eta_lim, min_distance).sum())
-    return LinkRepulsion(sigma, potential, clearance, np.column_stack([li, ki]), sph, obst, e)
+    return LinkRepulsion(sigma, clearance, np.column_stack([li, ki]), sph, obst, e,
+                         (gain, eta_lim, min_distance))
 
 
 def _none(n: int, n_links: int, clearance: np.ndarray | None = None) -> LinkRepulsion:
-    return LinkRepulsion(np.zeros(n), 0.0,
-                         np.full(n_links, np.inf) if clearance is None else clearance,
-                         np.zeros((0, 2), dtype=int), np.zeros(0, dtype=int), np.zeros((0, 3)),
-                         np.zeros(0))
+    return LinkRepulsion(np.zeros(n), np.full(n_links, np.inf) if clearance is None
+                         else clearance, np.zeros((0, 2), dtype=int), np.zeros(0, dtype=int),
+                         np.zeros((0, 3)), np.zeros(0))

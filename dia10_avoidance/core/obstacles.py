@@ -104,23 +104,20 @@ class ObstacleSet:
             return dist, near
         centres, radii = self._bounds
         diff = query[:, None, :] - centres[None]
-        gap = np.sqrt((diff * diff).sum(axis=2)) - radii  # lower bound of each distance
-        candidates = gap <= max_distance
-        for i in np.flatnonzero(candidates.any(axis=0)):
-            rows = np.flatnonzero(candidates[:, i])
+        gap = np.sqrt((diff * diff).sum(axis=2)).min(axis=0) - radii  # bound per obstacle
+        for i in np.flatnonzero(gap <= max_distance):
             obs = self.obstacles[i]
             if obs.points.shape[0] <= _BRUTE_FORCE:  # cheaper than a tree query
-                gaps = query[rows, None, :] - obs.points[None]
+                gaps = query[:, None, :] - obs.points[None]
                 sq = (gaps * gaps).sum(axis=2)
                 idx = sq.argmin(axis=1)
-                d = np.sqrt(sq[np.arange(rows.shape[0]), idx])
+                d = np.sqrt(sq[np.arange(m), idx])
                 d[d > max_distance] = np.inf
             else:
-                d, idx = obs.tree.query(query[rows], k=1, distance_upper_bound=max_distance)
+                d, idx = obs.tree.query(query, k=1, distance_upper_bound=max_distance)
             hit = d < np.inf
-            rows = rows[hit]
-            dist[rows, i] = d[hit]
-            near[rows, i] = obs.points[idx[hit]]
+            dist[hit, i] = d[hit]
+            near[hit, i] = obs.points[idx[hit]]
         return dist, near
 
     @property
