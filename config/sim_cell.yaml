@@ -50,7 +50,10 @@ depth_ingest:
 cloud_filter:
   ros__parameters:
     method: spheres
-    padding: 0.03                # m
+    # m. Above the default 0.03: the arm is ~2.3 m from the Kinect, where its depth noise is
+    # sigma = k z^2 ~ 13 mm, and with 0.03 m about one frame in three keeps a point of the
+    # arm's own surface, a phantom obstacle a few cm from a link (0.05 m: none in 30 frames).
+    padding: 0.05
     influence_range: 0.6         # m
     voxel_size: 0.02             # m
 

@@ -309,16 +309,20 @@ def summarise(rec: Recording, model: RobotModel, robot_joints: Sequence[str], cr
         'rms': math.degrees(float(np.sqrt(np.mean(angle ** 2))))}
     out['person_near_s'] = float(np.count_nonzero(near) / max(1, t.size) * (t[-1] - t[0]))
     if near.any():
-        # Does the tool give way? Its displacement from p0 along the direction away from
-        # the person's nearest capsule, at the sample where the person is nearest.
-        k = int(np.argmin(tool_gap))
-        people = crowd.capsules(float(t[k]))
-        d, s, _ = segment_distances(tool[k][None], tool[k][None], people.a, people.b)
-        j = int(np.argmin(d[0] - people.radii))
-        closest = people.a[j] + s[0, j] * (people.b[j] - people.a[j])
-        away = tool[k] - closest
-        away /= max(float(np.linalg.norm(away)), 1e-9)
-        out['tool_gives_way_mm'] = 1e3 * float(np.dot(tool[k] - p0, away))
+        # Does the tool give way? Its displacement from p0 along the direction from the
+        # person's nearest point to the tool, largest while the person is near.
+        along = np.full(t.size, -math.inf)
+        for k in np.flatnonzero(near):
+            people = crowd.capsules(float(t[k]))
+            d, s, _ = segment_distances(tool[k][None], tool[k][None], people.a, people.b)
+            j = int(np.argmin(d[0] - people.radii))
+            closest = people.a[j] + s[0, j] * (people.b[j] - people.a[j])
+            away = tool[k] - closest
+            away /= max(float(np.linalg.norm(away)), 1e-9)
+            along[k] = float(np.dot(tool[k] - p0, away))
+        k = int(np.argmax(along))
+        out['tool_gives_way_mm'] = 1e3 * float(along[k])
+        out['tool_gives_way_at_s'] = float(t[k])
     # controller status share over the run (status published on change and at 10 Hz)
     if status:
         ts = np.array([(s - start) / NS for s, _ in status])
@@ -383,8 +387,9 @@ def format_summary(s: dict[str, Any]) -> str:
     lines.append(f'  orientation error: max {o["max"]:.3f} deg, RMS {o["rms"]:.3f} deg, final '
                  f'{o["final"]:.4f} deg')
     if 'tool_gives_way_mm' in s:
-        lines.append(f'  tool displaced away from the person by {s["tool_gives_way_mm"]:.2f} mm '
-                     'at the closest approach (eq. 22: at most v_max / K_p = 5 mm)')
+        lines.append(f'  tool gives way: up to {s["tool_gives_way_mm"]:.2f} mm away from the '
+                     f'person (at t = {s["tool_gives_way_at_s"]:.2f} s; eq. 22 allows at most '
+                     'v_max / K_p = 5 mm)')
     if s.get('controller_status_share'):
         share = ', '.join(f'{k} {100 * v:.0f} %' for k, v in
                           s['controller_status_share'].items())
