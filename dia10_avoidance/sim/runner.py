@@ -188,7 +188,10 @@ class ScenarioRunner:
         self.model = model or robot_model(scenario)
         self.q = start_configuration(scenario, self.model)
         self.ctrl = build_controller(scenario, self.model)
-        self.filter = build_body_filter(scenario, self.model)
+        # The perception worker gets its own model: a RobotModel holds one Pinocchio Data
+        # work area, which two threads must not share.
+        self.perception_model = robot_model(scenario)
+        self.filter = build_body_filter(scenario, self.perception_model)
         self.drive = build_drive(scenario, self.model, self.q)
         self.q[self.model.ctrl_q] = self.drive.theta
         self.cameras = scenario.cameras
@@ -213,7 +216,7 @@ class ScenarioRunner:
         Frames of one camera must be captured in time order (the noise generator and the
         fusion state advance with each frame)."""
         cam = self.cameras[index]
-        scene = robot_primitives(self.model, q)
+        scene = robot_primitives(self.perception_model, q)
         caps = self.people.capsules(t_c)
         scene += [Capsule(tuple(a), tuple(b), float(r))
                   for a, b, r in zip(caps.a, caps.b, caps.radii, strict=True)]
