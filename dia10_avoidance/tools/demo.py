@@ -36,6 +36,7 @@ import math
 import os
 from pathlib import Path
 import signal
+import subprocess
 import sys
 import tempfile
 import threading
@@ -79,13 +80,25 @@ def claim_domain(first: int = 101, last: int = 200) -> tuple[int, Any]:
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {first}..{last}')
 
 
-def write_profile(base: Path, scenario: str, seed: int | None, out: Path) -> Path:
-    """A copy of the profile ``base`` with sim_camera's scenario (and seed) set."""
+def write_profile(base: Path, scenario: str, seed: int | None, out: Path,
+                  overrides: Sequence[str] = ()) -> Path:
+    """A copy of the profile ``base`` with sim_camera's scenario (and seed) set, and every
+    ``node.dotted.name=value`` of ``overrides`` (value in YAML) applied."""
     doc = yaml.safe_load(base.read_text(encoding='utf-8'))
     params = doc.setdefault('sim_camera', {}).setdefault('ros__parameters', {})
     params['scenario_file'] = str(resolve(scenario).resolve())
     if seed is not None:
         params['seed'] = int(seed)
+    for item in overrides:
+        key, sep, text = item.partition('=')
+        node, dot, name = key.partition('.')
+        if not sep or not dot or not name:
+            raise ConfigError('--set', item, 'node.parameter=value')
+        target = doc.setdefault(node, {}).setdefault('ros__parameters', {})
+        *parents, leaf = name.split('.')
+        for part in parents:
+            target = target.setdefault(part, {})
+        target[leaf] = yaml.safe_load(text)
     path = out / 'profile.yaml'
     path.write_text(f'# written by dia10-demo from {base}\n' + yaml.safe_dump(doc),
                     encoding='utf-8')
@@ -511,7 +524,29 @@ def _watch(rec: Recording, bringup: Bringup, args: argparse.Namespace, say, resu
             say(f't = {elapsed:5.1f} s  controller {state}, {n} joint samples')
             next_report += 5.0
         time.sleep(0.05)
+    recorder = result.get('bag_recorder')
+    if recorder is not None:  # close the bag while the nodes still publish
+        recorder.send_signal(signal.SIGINT)
+        try:
+            recorder.wait(timeout=30.0)
+        except subprocess.TimeoutExpired:
+            recorder.kill()
+        say(f'bag recorder exited with code {recorder.returncode}')
     os.kill(os.getpid(), signal.SIGINT)
+
+
+BAG_TOPICS = ('/camera/depth/image_raw', '/camera/depth/camera_info', '/joint_states',
+              '/sim_camera/scenario_start')
+
+
+def _start_bag_recorder(path: str, out: Path) -> subprocess.Popen:
+    """dia10-bag record of :data:`BAG_TOPICS` (zstd-compressed mcap) as a child process."""
+    log = open(out / 'bag_record.log', 'w', encoding='utf-8')  # noqa: SIM115 child's log
+    return subprocess.Popen(
+        [sys.executable, '-m', 'dia10_avoidance.tools.bag', 'record', *BAG_TOPICS, '-o', path,
+         '--compression', 'zstd', '--discovery-timeout', '60'],
+        stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+        env=dict(os.environ), start_new_session=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -526,10 +561,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--duration', type=float, default=20.0,
                         help='seconds of scenario time to run (default 20)')
     parser.add_argument('--seed', type=int, default=None, help="sim_camera's noise seed")
+    parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                        help='override a parameter of the profile (repeatable), e.g. '
+                        'sim_camera.rate_hz=15')
     parser.add_argument('--out', default='out/demo', help='folder for plots and summary')
     parser.add_argument('--startup-timeout', type=float, default=90.0,
                         help='longest wait for the first camera frame (s)')
     parser.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
+    parser.add_argument('--record-bag', metavar='DIR',
+                        help='also record the depth, camera_info, joint_states and '
+                        'scenario_start topics with dia10-bag record (zstd mcap) into DIR '
+                        '(how bags/exp1_sim was made; docs/bags.md)')
     parser.add_argument('--verbose', action='store_true',
                         help="show the nodes' output here too (always in nodes.log)")
     args = parser.parse_args(argv)
@@ -544,7 +586,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         base = profile_path(args.profile)
-        path = write_profile(base, args.scenario, args.seed, out)
+        path = write_profile(base, args.scenario, args.seed, out, args.set)
         config = bringup_section(path)
         check_installed(config.launches())
         profile = load_profile(path)
@@ -574,6 +616,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     watcher = threading.Thread(target=_watch, args=(recorder.rec, bringup, args, say, result),
                                daemon=True)
     log_path = out / 'nodes.log'
+    if args.record_bag:
+        result['bag_recorder'] = _start_bag_recorder(args.record_bag, out)
     started = time.monotonic()
     with open(log_path, 'w', encoding='utf-8') as log:
         sys.stdout = _Tee(log, real_stdout) if args.verbose else log
@@ -591,6 +635,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 ctrl_cfg.goal_position, ctrl_cfg.goal_orientation,
                                 args.duration, ctrl_cfg.ee_rho)
     summary['nodes_ok'] = code == 0
+    if args.record_bag:
+        rc = result['bag_recorder'].poll()
+        summary['bag'] = {'path': args.record_bag, 'exit_code': rc}
+        if rc is None:  # the run ended before the watcher stopped it
+            result['bag_recorder'].send_signal(signal.SIGINT)
+            summary['bag']['exit_code'] = result['bag_recorder'].wait(timeout=30.0)
     summary['completed'] = bool(result.get('completed'))
     if 'error' in result:
         summary['error'] = result['error']
@@ -602,7 +652,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if summary.get('plots'):
         print(f'  plots: {", ".join(summary["plots"])}', flush=True)
     print(json.dumps(summary, sort_keys=True), flush=True)
-    return 0 if summary['nodes_ok'] and summary['completed'] and summary['samples'] else 1
+    ok = summary['nodes_ok'] and summary['completed'] and summary['samples']
+    if args.record_bag:
+        ok = ok and summary['bag']['exit_code'] == 0
+    return 0 if ok else 1
 
 
 class _Tee:
