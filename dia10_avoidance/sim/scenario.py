@@ -318,8 +318,7 @@ class Scenario:
 
     def write_params_file(self, path: str | Path) -> Path:
         path = Path(path)
-        path.write_text(yaml.safe_dump(self.params_document(), sort_keys=False),
-                        encoding='utf-8')
+        path.write_text(dump_params(self.params_document()), encoding='utf-8')
         return path
 
     def variant(self, **changes: Any) -> Scenario:
@@ -510,6 +509,18 @@ def _cameras(spec: Any, ingest: Any) -> tuple[CameraSpec, ...]:
     if len(set(names)) != len(names):
         raise ConfigError('cameras', names, 'camera names must not repeat')
     return tuple(out)
+
+
+class _NoAliases(yaml.SafeDumper):
+    """ROS 2 params files must not use YAML aliases (rcl_yaml_param_parser rejects them)."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
+def dump_params(document: Mapping[str, Any]) -> str:
+    """A params-file document as YAML text that rcl can parse (no aliases)."""
+    return yaml.dump(dict(document), Dumper=_NoAliases, sort_keys=False)
 
 
 def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:

@@ -36,7 +36,7 @@ from ..core.params import ConfigError
 from ..core.section_registry import SECTIONS
 from ..sim.people import capsule_distances
 from ..sim.runner import Series, orientation_error_norm, robot_model, summarise
-from ..sim.scenario import Scenario
+from ..sim.scenario import Scenario, dump_params
 
 NODES = ('mock_robot', 'sim_camera', 'depth_ingest', 'cloud_filter', 'controller')
 PACKAGE = 'dia10_avoidance'
@@ -190,9 +190,7 @@ def run_ros(scenario: Scenario, workdir: Path, log=print,
     """Run ``scenario`` through the live nodes; returns {'summary': ..., 'series': Series}."""
     workdir.mkdir(parents=True, exist_ok=True)
     params = workdir / 'params.yaml'
-    import yaml
-
-    params.write_text(yaml.safe_dump(live_params(scenario), sort_keys=False), encoding='utf-8')
+    params.write_text(dump_params(live_params(scenario)), encoding='utf-8')
     domain, lock = claim_domain()
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
@@ -205,20 +203,37 @@ def run_ros(scenario: Scenario, workdir: Path, log=print,
     procs: dict[str, subprocess.Popen] = {}
     logs = {}
     try:
-        for node in NODES:
+        deadline = time.monotonic() + startup_timeout
+
+        def start(node: str) -> None:
             logs[node] = open(workdir / f'{node}.log', 'wb')  # noqa: SIM115 closed below
             procs[node] = subprocess.Popen(
                 [sys.executable, '-m', f'{PACKAGE}.nodes.{node}', '--ros-args',
                  '--params-file', str(params)], env=env, stdout=logs[node],
                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+
+        def wait(what: str, ready) -> None:
+            while not ready():
+                _check_alive(procs, workdir)
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'{what} not within {startup_timeout:g} s (logs in '
+                                       f'{workdir})')
+                time.sleep(0.05)
+
+        # The pipeline first, then the camera: scenario time starts with sim_camera's first
+        # frame, and no frame of the script should be lost to nodes still starting.
+        for node in NODES:
+            if node != 'sim_camera':
+                start(node)
         log(f'--ros: {", ".join(NODES)} on ROS_DOMAIN_ID {domain}; logs in {workdir}')
-        deadline = time.monotonic() + startup_timeout
-        while recorder.start_ns is None:
-            _check_alive(procs, workdir)
-            if time.monotonic() > deadline:
-                raise RuntimeError(f'no scenario start from sim_camera within '
-                                   f'{startup_timeout:g} s (logs in {workdir})')
-            time.sleep(0.05)
+        graph = recorder.node
+        wait('the pipeline', lambda: (
+            recorder.newest_stamp() is not None and bool(recorder.status)
+            and graph.count_subscribers('camera/depth/image_raw') > 0
+            and graph.count_subscribers('obstacles/cloud_raw') > 0
+            and graph.count_subscribers('obstacles/points') > 0))
+        start('sim_camera')
+        wait('the scenario start from sim_camera', lambda: recorder.start_ns is not None)
         end_ns = recorder.start_ns + int(scenario.duration * 1e9)
         deadline = time.monotonic() + 2.0 * scenario.duration + 30.0
         while (recorder.newest_stamp() or 0) < end_ns:
