@@ -2,8 +2,8 @@
 
 Each frame, on absolute monotonic deadlines at ``rate_hz`` (nodes/_realtime.PeriodicThread),
 it ray-casts (sim/depth_render.py) the robot's URDF collision shapes at the newest
-joint_states (all robot.joints), the people of ``scenario_file`` (sim/people.py, the
-``people`` list of docs/scenarios.md) at the scenario time, and the floor and back wall, as
+joint_states (all robot.joints), the people of ``scenario_file`` (sim/scenario.py: the
+``people`` of docs/scenarios.md) at the scenario time, and the floor and back wall, as
 seen by the pinhole camera of eq. (23) at the extrinsic T_rd of eq. (24) (default: the
 paper's Kinect, 2.25 m in front of the robot, 0.96 m high, facing it; the same as
 depth_ingest's default). The Kinect v1 imperfections of sim/kinect.py (z^2 noise, range gate
@@ -30,7 +30,6 @@ render time, loop statistics, scenario time.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 import threading
 import time
 
@@ -41,7 +40,6 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
-import yaml
 
 from ..core.config import urdf_xml
 from ..core.depth_projection import CameraModel, Extrinsics
@@ -52,7 +50,8 @@ from ..core.resources import resolve
 from ..core.sim_config import SimCameraConfig
 from ..sim.depth_render import Capsule, DepthCamera, robot_primitives, room, to_16uc1
 from ..sim.kinect import KinectNoise
-from ..sim.people import Crowd, crowd_from_list
+from ..sim.people import Crowd
+from ..sim.scenario import load_scenario
 from . import _blas_threads
 from ._messages import JointPicker, MessageError, ns_to_stamp
 from ._params import declare_config
@@ -63,37 +62,15 @@ REASONS = ('late', 'no_joint_state', 'render_error')
 
 
 def load_crowd(path: str) -> Crowd:
-    """The people of a scenario file (its ``people`` list); ConfigError names a bad entry.
-
-    Uses sim/scenario.load_scenario when that module exists, else reads ``people`` directly
-    with sim/people.crowd_from_list (the same format, docs/scenarios.md).
-    """
+    """The people of a scenario file (sim/scenario.load_scenario, docs/scenarios.md);
+    ConfigError names a bad entry."""
     if not path:
         return Crowd(())
     try:
         file = resolve(path)
     except FileNotFoundError as exc:
         raise ConfigError('scenario_file', path, f'an existing scenario file ({exc})') from None
-    try:
-        from ..sim.scenario import load_scenario  # the scenario runner's loader, if present
-    except ImportError:
-        load_scenario = None
-    if load_scenario is not None:
-        scenario = load_scenario(file)
-        crowd = getattr(scenario, 'people', None) or getattr(scenario, 'crowd', None)
-        if isinstance(crowd, Crowd):
-            return crowd
-        if crowd is not None:
-            return Crowd(tuple(crowd))
-    try:
-        doc = yaml.safe_load(file.read_text(encoding='utf-8'))
-    except yaml.YAMLError as exc:
-        raise ConfigError('scenario_file', str(file), f'valid YAML ({exc})') from None
-    if doc is None:
-        return Crowd(())
-    if not isinstance(doc, Mapping):
-        raise ConfigError('scenario_file', str(file), 'a mapping with a people list')
-    return crowd_from_list(doc.get('people'))
+    return load_scenario(file).people
 
 
 def camera_info(cfg: SimCameraConfig, stamp) -> CameraInfo:
