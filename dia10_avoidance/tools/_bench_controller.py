@@ -5,7 +5,8 @@ with a CPU load in other processes.
 
 compute_ms.<points>: one ReactiveController.step (8 joints, the default control spheres, a
 synthetic person of that many points in range of the arm, re-indexed at 30 Hz as the node
-does in its callback) plus publishing the command with rclpy; index_ms: grouping and
+does in its callback) plus publishing the command with rclpy (compute_cpu_ms: the same as
+the thread's CPU time, which other processes' load does not inflate); index_ms: grouping and
 indexing one cloud (the callback's share, not in the loop). period_error_ms, late_cycles
 (woke > 1 ms after the deadline), loop_compute_ms: the controller node itself, in this
 process, for --duration seconds, closed around mock_robot (its own process) with a cloud
@@ -106,11 +107,11 @@ def compute_sweep(profile, counts, cycles: int, node) -> tuple[dict, dict]:
     cfg = profile['controller']
     period = 1.0 / cfg.rate_hz
     frame_every = max(1, round(cfg.rate_hz / 30.0))
-    compute, index = {}, {}
+    compute, compute_cpu, index = {}, {}, {}
     for count in counts:
         ctrl = ReactiveController(robot, cfg, profile.robot.sphere_spacing, q0)
         theta = robot.controlled(q0)
-        times, builds = [], []
+        times, builds, cpu = [], [], []
         obstacles = None
         for k in range(cycles + 50):
             t = k * period
@@ -122,20 +123,26 @@ def compute_sweep(profile, counts, cycles: int, node) -> tuple[dict, dict]:
                 obstacles = ObstacleSet.build(cloud, t, cfg.obstacles.cluster_tolerance,
                                               cfg.obstacles.max_obstacles)
                 builds.append(time.perf_counter() - b0)
+            c0 = time.thread_time()
             t0 = time.perf_counter()
             out = ctrl.step(theta, obstacles, t)
             pub.publish(Float64MultiArray(data=out.u.tolist()))
             elapsed = time.perf_counter() - t0
             if k >= 50:  # warm-up
                 times.append(elapsed * 1e3)
+                cpu.append((time.thread_time() - c0) * 1e3)
             theta = theta + out.u * period
         compute[str(count)] = _ms(percentiles(times, 'x'))
+        # CPU time of the thread: what the cycle costs without the other processes' share.
+        compute_cpu[str(count)] = _ms(percentiles(cpu, 'x'))
         index[str(count)] = _ms(percentiles(np.array(builds) * 1e3, 'x'))
         print(f'  compute {count:6d} points: p50 {compute[str(count)]["p50"]:.3f} ms, '
               f'p99 {compute[str(count)]["p99"]:.3f} ms, max {compute[str(count)]["max"]:.3f}'
-              f' ms; index p50 {index[str(count)]["p50"]:.2f} ms', flush=True)
+              f' ms (CPU p50 {compute_cpu[str(count)]["p50"]:.3f}, p99 '
+              f'{compute_cpu[str(count)]["p99"]:.3f} ms); index p50 '
+              f'{index[str(count)]["p50"]:.2f} ms', flush=True)
     node.destroy_publisher(pub)
-    return compute, index
+    return compute, compute_cpu, index
 
 
 def _ms(p: dict[str, float]) -> dict[str, float]:
@@ -237,15 +244,15 @@ def run(args: argparse.Namespace) -> dict:
               f'{args.cycles} cycles per point count, loop {args.duration:g} s at '
               f'{profile["controller"].rate_hz:g} Hz (ROS_DOMAIN_ID {domain})', flush=True)
         result: dict = {}
-        result['compute_ms'], result['index_ms'] = compute_sweep(profile, args.points,
-                                                                 args.cycles, bench_node)
+        result['compute_ms'], result['compute_cpu_ms'], result['index_ms'] = compute_sweep(
+            profile, args.points, args.cycles, bench_node)
         result.update(loop_run(profile_path, args.duration, args.loop_points, env))
         if not args.no_loaded:
             print(f' loaded: {args.load_processes} busy processes', flush=True)
             with cpu_load(args.load_processes):
                 loaded: dict = {}
-                loaded['compute_ms'], loaded['index_ms'] = compute_sweep(
-                    profile, args.points, args.cycles, bench_node)
+                loaded['compute_ms'], loaded['compute_cpu_ms'], loaded['index_ms'] = \
+                    compute_sweep(profile, args.points, args.cycles, bench_node)
                 loaded.update(loop_run(profile_path, args.duration, args.loop_points, env))
                 loaded['load_processes'] = args.load_processes
             result['loaded'] = loaded
