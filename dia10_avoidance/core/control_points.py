@@ -64,8 +64,6 @@ class ControlPoints:
         self.layout: SphereLayout = sphere_layout(shapes, spacing)
         self.radii = self.layout.radii
         joints = self.layout.joints
-        self._joints = np.unique(joints)
-        self._slot = np.searchsorted(self._joints, joints)
         # mask[k, c] = 1 if controlled joint c supports the joint moving sphere k.
         supports = [set(self.model.supports[int(j)]) for j in joints]
         self._mask = np.array([[1.0 if int(c) in sup else 0.0
@@ -93,9 +91,10 @@ class ControlPoints:
         tool = data.oMf[robot.tool_frame_id]
         jac = pin.getFrameJacobian(model, data, robot.tool_frame_id, _LWA)[:, robot.ctrl_v]
         world = data.J[:, robot.ctrl_v]
-        rot = np.array([data.oMi[int(j)].rotation for j in self._joints])
-        org = np.array([data.oMi[int(j)].translation for j in self._joints])
-        slot = self._slot
-        centres = np.einsum('kij,kj->ki', rot[slot], self.layout.local) + org[slot]
-        return ControlFrame(q, tool.translation.copy(), tool.rotation.copy(), jac, centres,
+        # One 4 x 4 per joint in one pass (far cheaper than .rotation and .translation).
+        placements = np.array([m.homogeneous for m in data.oMi.tolist()])[self.layout.joints]
+        centres = (np.einsum('kij,kj->ki', placements[:, :3, :3], self.layout.local)
+                   + placements[:, :3, 3])
+        tool_h = tool.homogeneous
+        return ControlFrame(q, tool_h[:3, 3].copy(), tool_h[:3, :3].copy(), jac, centres,
                             world, self._mask)
