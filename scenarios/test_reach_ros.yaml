@@ -2,7 +2,7 @@
 # front of the left arm (x = 1.2 m, in the Kinect's view) reaches for the tool after 1.5 s.
 name: test_reach_ros
 description: The person stands by the arm from the start and reaches for the tool at 1.5 s.
-duration: 4.0
+duration: 6.0
 seed: 7
 task: {mode: regulation, position: [0.816, 0.656, 1.337], orientation: [0.0, 0.0, 0.0, 1.0]}
 avoidance: true
