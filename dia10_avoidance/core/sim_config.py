@@ -66,6 +66,10 @@ class SimCameraConfig:
                                    'intrinsics output (sensor_msgs/CameraInfo)')
     joint_states_topic: str = param('joint_states',
                                     'joint states of the whole robot (every robot.joints)')
+    max_frame_time: float = param(
+        1.0, 'a frame whose rendering takes longer than this many periods is dropped and '
+        'counted (late); frames are stamped with their capture time either way', low=0.1,
+        high=10.0)
     joint_state_timeout: float = param(
         0.5, 'a frame is rendered only with a joint state at most this old (else dropped '
         'and counted)', low=0.0, low_open=True, high=60.0, unit='s')

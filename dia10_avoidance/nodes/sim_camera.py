@@ -23,7 +23,8 @@ clock) and ``frame_id`` (the REP-103 optical frame):
 Scenario time starts with the first frame, which waits for the first joint state. A frame
 without a joint state newer than ``joint_state_timeout`` is not rendered (counted
 ``no_joint_state``); a frame whose rendering ends after the next deadline is dropped and
-counted (``late``), so the stream never falls behind the clock. Diagnostics
+counted (``late``; after ``max_frame_time`` periods, default one), so the stream never falls
+behind the clock. Diagnostics
 (diagnostic_msgs/DiagnosticArray on /diagnostics): frames published and dropped by reason,
 render time, loop statistics, scenario time.
 """
@@ -196,7 +197,7 @@ class SimCamera(Node):
             raw = self.noise.to_16uc1(depth, np.random.default_rng([cfg.seed, frame]))
         else:
             raw = to_16uc1(depth, cfg.min_range, cfg.max_range)
-        if time.monotonic() - now > self.loop.period:
+        if time.monotonic() - now > cfg.max_frame_time * self.loop.period:
             self.counters.drop('late', f'frame took {(time.monotonic() - now) * 1e3:.1f} ms')
             self.get_logger().warning('a frame took longer than the period: dropped',
                                       throttle_duration_sec=1.0)
