@@ -18,7 +18,9 @@ sequence check and is reported; so is a run of ``resync_after_stale`` valid but 
 packets (a robot that reset its sequence without a new session). Each new echo of one of
 this host's commands gives a round-trip sample: latency = t_receive - echo_stamp (command
 sent to feedback received, host clock only) and rtt = latency - robot dwell (the network
-and processing round trip). Robot silence longer than ``robot_timeout`` is a fault.
+and processing round trip). :class:`DelayFilter` tells how much later than usual each state
+arrived, so its sample time is known on the host clock. Robot silence longer than
+``robot_timeout`` is a fault.
 
 Time is an argument (seconds on the host's monotonic clock); nothing here reads a clock.
 """
@@ -56,6 +58,35 @@ class Event:
     t: float
     level: Level
     text: str
+
+
+class DelayFilter:
+    """How much later than usual a packet arrived: its one-way delay minus the smallest one
+    of the last ``window`` packets (a sliding minimum; the two clocks need no common origin,
+    only a similar rate).
+
+    The host stamps joint_states with the time of the robot's sample, ``now - excess``, so
+    a backlog drained at once after a stall keeps the spacing of the samples.
+    """
+
+    def __init__(self, window: int = 1000) -> None:
+        self.window = window
+        self._k = 0
+        self._mins: deque[tuple[int, float]] = deque()  # increasing values, oldest first
+
+    def reset(self) -> None:
+        self._mins.clear()
+
+    def update(self, t_receive: float, t_remote: float) -> float:
+        """The excess delay (s, >= 0) of a packet sent at ``t_remote`` (sender's clock)."""
+        d = t_receive - t_remote
+        while self._mins and self._mins[-1][1] >= d:
+            self._mins.pop()
+        self._mins.append((self._k, d))
+        while self._mins[0][0] <= self._k - self.window:
+            self._mins.popleft()
+        self._k += 1
+        return d - self._mins[0][1]
 
 
 @dataclass(frozen=True)
@@ -106,6 +137,8 @@ class HscHost:
         self._echo: int | None = None
         self.echo_regressions = 0
         self.late = 0
+        self.delay = DelayFilter()
+        self.sample_age = 0.0  # s, how much later than usual the last state arrived
         self.rtt = deque(maxlen=limits.stats_window)  # s, network round trip
         self.latency = deque(maxlen=limits.stats_window)  # s, command to feedback
 
@@ -191,6 +224,7 @@ class HscHost:
                             f'resynchronised at sequence {pkt.seq}')
             self.robot_session = pkt.session
             self.tracker.reset()
+            self.delay.reset()
             self._echo = None
             self._stale_run = 0
         verdict = self.tracker.check(pkt.seq)
@@ -203,11 +237,13 @@ class HscHost:
                         f'session ({self._stale_run} stale packets in a row): resynchronised')
             self.tracker.reset()
             self.tracker.check(pkt.seq)
+            self.delay.reset()
             self._echo = None
         elif verdict == Verdict.DUPLICATE:
             return None
         self._stale_run = 0
         self._take_echo(pkt, t)
+        self.sample_age = self.delay.update(t, pkt.stamp_ns * 1e-9)
         self.last_state = pkt
         return pkt
 

@@ -15,7 +15,8 @@ with position and velocity limits and the command watchdog) and returns the stat
   long the robot held it before sending (the dwell), so the host measures the network round
   trip on its own clock: rtt = (t_receive - echo_stamp) - dwell.
 - When the arm comes to rest after moving, a :class:`StopEvent` records the time from the
-  origin of the last live command values to rest, measured on the robot's clock.
+  origin of the last live command values to rest, and how long the final slowing took from
+  what speed, measured on the robot's clock.
 
 Time is an argument (seconds on the robot's monotonic clock); nothing here reads a clock.
 """
@@ -50,6 +51,10 @@ class StopEvent:
     since_source: float  # from the origin of the last live command values to rest
     since_valid: float  # from the arrival of the last valid command to rest
     peak_speed: float  # largest joint speed of the motion that ended (rad/s)
+    slowing: float  # duration of the final, uninterrupted slowing down to rest
+    slowing_speed: float  # largest joint speed when that slowing began (rad/s)
+    slowed_after_source: float  # from the live command origin to the first slowing cycle
+    slowed_after_valid: float  # from the last valid command's arrival to that cycle
 
 
 @dataclass
@@ -83,6 +88,9 @@ class HscRobot:
         self._last_valid_t: float | None = None
         self._live_origin: float | None = None
         self._peak = 0.0
+        self._speed = 0.0  # largest joint speed after the previous cycle
+        self._t_prev: float | None = None
+        self._slowing: tuple[float, float, float] | None = None  # (since, speed, 1st cycle)
 
     @property
     def rejected(self) -> int:
@@ -125,6 +133,11 @@ class HscRobot:
         self.drive.step(t, dt)
         speed = float(np.abs(self.drive.velocity).max(initial=0.0))
         self._peak = max(self._peak, speed)
+        if speed >= self._speed:
+            self._slowing = None
+        elif self._slowing is None:
+            self._slowing = (t if self._t_prev is None else self._t_prev, self._speed, t)
+        self._speed, self._t_prev = speed, t
         if was_moving and self.drive.at_rest:
             self._record_stop(t)
         return self._state_packet(t)
@@ -140,7 +153,9 @@ class HscRobot:
             cause = 'commanded'
         origin = self._live_origin if self._live_origin is not None else t
         valid = self._last_valid_t if self._last_valid_t is not None else t
-        self.stops.append(StopEvent(t, cause, t - origin, t - valid, self._peak))
+        since, speed, first = self._slowing if self._slowing is not None else (t, 0.0, t)
+        self.stops.append(StopEvent(t, cause, t - origin, t - valid, self._peak, t - since,
+                                    speed, first - origin, first - valid))
         self._peak = 0.0
 
     def _state_packet(self, t: float) -> bytes:
@@ -175,6 +190,8 @@ class HscRobot:
         self._last_valid_t = None
         self._live_origin = None
         self._peak = 0.0
+        self._speed = 0.0
+        self._slowing = None
 
     def counters(self) -> dict[str, int]:
         """Every counter, flat (for diagnostics)."""

@@ -134,7 +134,8 @@ class MockNx100Config:
     state_faults: FaultConfig = section(  # noqa: RUF009 (a default_factory)
         FaultConfig, 'faults on sent state packets')
     restart_after: float = param(0.0, 'simulate one controller restart this long after '
-                                 'start (new session, sequence from 0, at rest); 0: never',
+                                 'the first executed command (silence, then a new '
+                                 'session, sequence from 0, at rest); 0: never',
                                  low=0.0, high=1e6, unit='s')
     restart_downtime: float = param(0.2, 'silence during the simulated restart', low=0.0,
                                     high=60.0, unit='s')

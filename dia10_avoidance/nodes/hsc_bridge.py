@@ -5,7 +5,8 @@ robot.controlled_joints order) and streams a command packet (docs/hsc_protocol.m
 robot every cycle at ``rate_hz`` from its own thread on absolute deadlines. State packets,
 accepted only from ``robot_address``:``robot_port``, become sensor_msgs/JointState for every
 robot joint (the uncontrolled ones at robot.start_configuration), as mock_robot publishes
-them, so the controller cannot tell the two apart.
+them, so the controller cannot tell the two apart; each is stamped at the robot's sample
+(receipt time less any delay beyond the usual, from the robot's own stamps).
 
 Safety: a command older than ``command_timeout`` is replaced by zero velocity and reported;
 a command with the wrong length or a non-finite value is refused; values are clamped to the
@@ -26,6 +27,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import JointState
@@ -112,15 +114,17 @@ class HscBridge(Node):
     def _on_datagram(self, data: bytes, addr: tuple, t: float) -> None:
         with self._lock:
             state = self.host.receive(data, addr, t)
+            age = self.host.sample_age
         if state is not None:
-            self._publish_state(state)
+            self._publish_state(state, age)
 
-    def _publish_state(self, state: StatePacket) -> None:
+    def _publish_state(self, state: StatePacket, age: float) -> None:
         self.positions[self.ctrl_index] = state.positions
         velocities = np.zeros_like(self.positions)
         velocities[self.ctrl_index] = state.velocities
-        self.pub.publish(joint_state(self.names, self.positions,
-                                     self.get_clock().now().to_msg(), velocities))
+        # Stamped at the robot's sample: now, less how much later than usual it arrived.
+        stamp = self.get_clock().now() - Duration(nanoseconds=round(age * 1e9))
+        self.pub.publish(joint_state(self.names, self.positions, stamp.to_msg(), velocities))
 
     def _cycle(self, now: float) -> None:
         with self._lock:

@@ -10,9 +10,10 @@ at ``max_deceleration``. Duplicate and stale commands are never executed; gaps a
 
 Fault injection by parameter, on received commands (``command_faults.*``) and on sent
 states (``state_faults.*``): loss, corruption, reordering, duplication, delay and jitter,
-seeded; ``restart_after`` simulates a controller restart (silence, then a new session with
-the sequence from 0). /diagnostics carries every counter, the injected faults, and the last
-stop (time from the last live command to rest, on this node's clock).
+seeded; ``restart_after`` simulates a controller restart that long after the first executed
+command (silence, then a new session with the sequence from 0). /diagnostics carries every
+counter, the injected faults, and the last stop (time from the last live command to rest,
+on this node's clock).
 """
 
 from __future__ import annotations
@@ -79,6 +80,7 @@ class MockNx100(Node):
         self.restarts = 0
         self._down_until: float | None = None
         self._restart_done = cfg.restart_after <= 0.0
+        self._linked: float | None = None  # when the first command was executed
         self.send_errors = 0
         self._reported_stops = 0
         self._next_diag = 0.0
@@ -103,7 +105,9 @@ class MockNx100(Node):
     def _cycle(self, now: float) -> None:
         if self._restarting(now):
             return
-        while self._inbox:
+        # Only what had arrived by this cycle's time: a late-running cycle must not execute
+        # a command that came after the instant its state packet describes.
+        while self._inbox and self._inbox[0][2] <= now:
             data, addr, t = self._inbox.popleft()
             self.command_faults.push(data, t, addr)
         for data, addr, due in self.command_faults.pop_ready(now):
@@ -129,7 +133,10 @@ class MockNx100(Node):
 
     def _restarting(self, now: float) -> bool:
         """The simulated restart: silent for restart_downtime, then a new session."""
-        if not self._restart_done and now - self.t_start >= self.cfg.restart_after:
+        if self._linked is None and self.robot.executed:
+            self._linked = now
+        if (not self._restart_done and self._linked is not None
+                and now - self._linked >= self.cfg.restart_after):
             self._restart_done = True
             self._down_until = now + self.cfg.restart_downtime
             self.get_logger().warning(
@@ -151,7 +158,7 @@ class MockNx100(Node):
         self.get_logger().info(
             f'at rest ({stop.cause}) {stop.since_source * 1e3:.1f} ms after the last live '
             f'command values, {stop.since_valid * 1e3:.1f} ms after the last valid command '
-            f'(peak {stop.peak_speed:.3f} rad/s)')
+            f'(slowing from {stop.slowing_speed:.3f} rad/s for {stop.slowing * 1e3:.1f} ms)')
 
     def _status(self):
         robot = self.robot
@@ -173,7 +180,11 @@ class MockNx100(Node):
             values.update({'stop.cause': stop.cause, 'stop.t': stop.t,
                            'stop.since_source_ms': stop.since_source * 1e3,
                            'stop.since_valid_ms': stop.since_valid * 1e3,
-                           'stop.peak_speed': stop.peak_speed})
+                           'stop.peak_speed': stop.peak_speed,
+                           'stop.slowing_ms': stop.slowing * 1e3,
+                           'stop.slowing_speed': stop.slowing_speed,
+                           'stop.slowed_after_source_ms': stop.slowed_after_source * 1e3,
+                           'stop.slowed_after_valid_ms': stop.slowed_after_valid * 1e3})
         values.update({f'loop.{k}': v for k, v in self.loop.stats.summary().items()})
         down = self._down_until is not None
         level = 1 if down or drive.state.name in ('RAMPING', 'STOPPED') else 0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dia10_avoidance.core.fault_injection import FaultInjector
-from dia10_avoidance.core.hsc_host import HostLimits, HscHost, Level
+from dia10_avoidance.core.hsc_host import DelayFilter, HostLimits, HscHost, Level
 from dia10_avoidance.core.hsc_protocol import (
     CommandPacket,
     HscCodec,
@@ -112,6 +112,9 @@ def test_controller_silence_is_reported_and_the_robot_rests_within_timeout_plus_
     # Measured on the robot's clock from the controller's last message (via source_age):
     # the 10 ms timeout, then 0.5 rad/s at 20 rad/s^2 = 25 ms, within a cycle or two.
     assert stop.since_source == pytest.approx(0.010 + 0.5 / 20.0, abs=2 * DT)
+    assert stop.slowing_speed == 0.5 and stop.slowing == pytest.approx(0.5 / 20.0, abs=DT)
+    assert stop.since_source - stop.slowing == pytest.approx(0.010, abs=1.5 * DT)
+    assert 0.010 < stop.slowed_after_source <= 0.010 + 1.5 * DT
     # (the estimate is late by the 0.2 ms one-way latency only)
     assert stop.t - last_command == pytest.approx(stop.since_source + 0.0002, abs=1e-9)
     assert link.host.controller_timeouts == 1
@@ -131,6 +134,9 @@ def test_robot_watchdog_ramps_to_rest_when_the_host_goes_quiet(robot):
     assert stop.cause == 'watchdog'
     # 3 cycles of silence (3.5 cycles after the last arrival), then 0.4 / 5 = 80 ms.
     assert stop.since_valid == pytest.approx(3.5 * DT + 0.4 / 5.0, abs=1.5 * DT)
+    assert stop.slowing_speed == pytest.approx(0.4)
+    assert stop.slowing == pytest.approx(0.4 / 5.0, abs=DT)
+    assert 3.5 * DT < stop.slowed_after_valid <= 4.5 * DT
     assert link.states[-1].status & StatusFlags.WATCHDOG
 
 
@@ -265,3 +271,19 @@ def test_round_trip_is_measured_on_the_host_clock_without_the_robot_dwell(robot)
     np.testing.assert_allclose(rtt, 0.0004, atol=2e-6)
     np.testing.assert_allclose(latency, 0.0012, atol=2e-6)
     assert link.host.late == 0
+
+
+def test_delay_filter_recovers_the_sample_times_of_a_backlog():
+    f = DelayFilter(window=100)
+    clock_offset = 1234.5  # the robot's clock has another origin
+    sent = np.arange(200) * DT
+    arrival = sent + 0.0003
+    arrival[120:130] = sent[129] + 0.0003  # a stall: ten packets drained at once
+    excess = np.array([f.update(a, s + clock_offset) for a, s in zip(arrival, sent,
+                                                                     strict=True)])
+    np.testing.assert_allclose(arrival - excess, sent + 0.0003, atol=1e-9)
+    assert excess[125] == pytest.approx(sent[129] - sent[125])
+    # The minimum slides: a lasting change of the base delay is learnt within the window.
+    for k in range(200, 400):
+        e = f.update(k * DT + 0.002, k * DT + clock_offset)
+    assert e == pytest.approx(0.0, abs=1e-12)

@@ -23,6 +23,16 @@ def test_publishes_all_joints_at_the_start_configuration(ros):
     np.testing.assert_allclose(msg.position, DIA10_START, atol=1e-9)
 
 
+def test_start_configuration_comes_from_the_profile(ros):
+    start = list(DIA10_START)
+    start[0], start[9] = 0.25, 1.2  # a controlled joint and a held one
+    states = ros.subscribe(JointState, 'joint_states')
+    ros.start('mock_robot', params_file=ros.profile(
+        {'mock_robot': {'initial_positions': start}}))
+    msg = states.wait(timeout=30.0, what='joint_states')
+    np.testing.assert_allclose(msg.position, start, atol=1e-12)
+
+
 def test_tracks_a_velocity_command_then_ramps_to_rest_when_it_stops(ros):
     states = ros.subscribe(JointState, 'joint_states')
     pub = ros.publisher(Float64MultiArray, CMD)
