@@ -79,6 +79,10 @@ controller:
       angular_speed: 0.5         # rad/s
       angular_acceleration: 1.0  # rad/s^2
       replan_error: 0.01         # m: a new goal starts from the measured pose beyond this
+    ee_yield:                    # beyond eq. 22 (core/yielding.py); off = the paper's law
+      enabled: false
+      return_rate: 1.5           # 1/s, k_y: the offset relaxes back to the task
+      max_offset: 0.3            # m
     topics:
       command: forward_velocity_controller/commands
       joint_states: joint_states
@@ -109,7 +113,7 @@ cloud_filter:
     markers_topic: obstacles/body_markers
     markers_rate: 5.0            # Hz, 0 = off
     method: spheres              # spheres (Steps 1-6) or capsules
-    padding: 0.03                # m
+    padding: 0.05                # m: above the Kinect noise at the arm (~1.3 cm at 2.3 m)
     influence_range: 0.6         # m, eta_lim: farther points are dropped
     voxel_size: 0.02             # m, 0 = no downsampling
     max_points: 4000             # cap; the points nearest to the body are kept

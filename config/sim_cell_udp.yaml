@@ -67,5 +67,7 @@ cloud_filter:
 
 controller:
   ros__parameters:
+    ee_yield:                    # give way by centimetres, not f_r/K_p = 5 mm (core/yielding.py)
+      enabled: true
     goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1
     goal_orientation: [0.0, 0.0, 0.0, 1.0]

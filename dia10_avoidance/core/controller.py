@@ -45,6 +45,7 @@ from .params import ConfigError
 from .pose_control import clamp_norm, orientation_error, pose_control, position_error
 from .pseudo_inverse import weighted_pseudo_inverse
 from .references import PathLimits, PoseSample, ReferenceGenerator
+from .yielding import YieldingOffset
 
 
 def _nan3() -> np.ndarray:
@@ -73,6 +74,7 @@ class ControlOutput:
     damping: float = 0.0  # lambda^2 in use
     speed_scale: float = 1.0
     limited: LimitedCommand | None = None
+    yield_offset: np.ndarray | None = None  # o of the yielding reference, m (when enabled)
 
 
 class ReactiveController:
@@ -118,6 +120,8 @@ class ReactiveController:
         if cfg.ee_avoidance:
             reach.append(cfg.ee_rho)
         self._reach = max(reach) if reach else 0.0
+        self.yielding = (YieldingOffset(cfg.ee_yield.return_rate, cfg.ee_yield.max_offset)
+                         if cfg.ee_yield.enabled else None)
         self._u_prev = np.zeros(self.n)
         self._task_prev = np.zeros(self.n)  # the parts of the previous command
         self._null_prev = np.zeros(self.n)
@@ -264,6 +268,8 @@ class ReactiveController:
         if self._restart:
             self.reference.restart(frame.tool_position, frame.tool_rotation, self._tau)
             self._restart = False
+            if self.yielding is not None:
+                self.yielding.reset()
         # 4. reference
         self._tau += speed * dt
         ref = self.reference.sample(self._tau)
@@ -288,9 +294,17 @@ class ReactiveController:
         if (links is not None and links.active) or (ee is not None and ee.active):
             flags |= StatusFlags.AVOIDING
 
-        # 6. Cartesian law
-        v_c = pose_control(e_p, speed * ref.velocity, e_o, speed * ref.angular_velocity,
-                           cfg.kp, cfg.ko, None if ee is None else ee.f_r)
+        # 6. Cartesian law (with the yielding reference, eq. 22 acts on p_d + o: Y1-Y2)
+        f_r = None if ee is None else ee.f_r
+        feed_forward = speed * ref.velocity
+        e_law = e_p
+        offset = None
+        if self.yielding is not None:
+            offset, offset_rate = self.yielding.step(f_r, dt)
+            e_law = e_p + offset
+            feed_forward = feed_forward + offset_rate
+        v_c = pose_control(e_law, feed_forward, e_o, speed * ref.angular_velocity,
+                           cfg.kp, cfg.ko, f_r)
         v_p, _ = clamp_norm(v_c[:3], speed * cfg.limits.max_tool_speed)
         v_o, _ = clamp_norm(v_c[3:], speed * cfg.limits.max_tool_angular_speed)
         v_c = np.concatenate([v_p, v_o])
@@ -320,4 +334,4 @@ class ReactiveController:
         self._set_previous(limited.u, limited.task, limited.null)
         return ControlOutput(t, limited.u.copy(), status_of(flags), flags, reason, frame, ref,
                              e_p, e_o, v_c, u_task, u_null, links, ee, pinv.sigma_min,
-                             pinv.damping, speed, limited)
+                             pinv.damping, speed, limited, offset)

@@ -135,6 +135,19 @@ class TopicsConfig:
 
 
 @dataclass(frozen=True)
+class YieldConfig:
+    """The yielding reference (core/yielding.py, beyond eq. 22): off reproduces the paper."""
+
+    enabled: bool = param(False, 'let the reference position give way to the end-effector '
+                          'repulsion: o_dot = f_r - return_rate o (off: eq. 22 as in the '
+                          'paper, the tool gives way by at most ee_v_max / kp)')
+    return_rate: float = param(1.5, 'k_y: rate at which the offset returns to the task',
+                               low=0.05, high=50.0, unit='1/s')
+    max_offset: float = param(0.3, 'largest offset of the reference from the task', low=0.0,
+                              low_open=True, high=1.0, unit='m')
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     """The control law (eq. 7-22) and the real-time loop."""
 
@@ -181,6 +194,7 @@ class ControllerConfig:
     obstacles: ObstacleConfig = section(ObstacleConfig, 'obstacles')  # noqa: RUF009
     reference: ReferenceConfig = section(ReferenceConfig, 'the desired pose')  # noqa: RUF009
     topics: TopicsConfig = section(TopicsConfig, 'topic names')  # noqa: RUF009
+    ee_yield: YieldConfig = section(YieldConfig, 'yielding reference')  # noqa: RUF009
 
     def validate(self) -> None:
         norm = sum(c * c for c in self.goal_orientation) ** 0.5

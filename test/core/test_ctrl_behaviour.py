@@ -218,3 +218,27 @@ def test_status_reports_joint_limit_and_singularity(robot, profile):
     normal = Sim(controller(robot, profile)).step()
     assert normal.status == ControllerStatus.NORMAL and normal.flags == StatusFlags.NONE
     assert rotation_error(normal.frame.tool_rotation, np.eye(3)) < 1e-6
+
+
+def test_with_the_yielding_reference_the_tool_gives_way_by_centimetres_and_returns(
+        robot, profile):
+    """Beyond eq. 22 (core/yielding.py): the reference gives way, so the tool moves several
+    centimetres instead of f_r / K_p = 5 mm, and comes back once the obstacle has left."""
+    t_leave = 3.0
+    ctrl, sim, direction = tool_scenario(robot, profile, t_leave=t_leave,
+                                         **{'ee_yield.enabled': True})
+    outs = sim.run(t_leave + 0.8 + 3.0)
+    pos = np.array([o.frame.tool_position for o in outs])
+    push = (P0 - pos) @ direction
+    k_before_leave = round((t_leave - 0.05) / DT)
+    assert push[k_before_leave] > 0.04  # eight times the plain eq. 22 figure
+    offset = outs[k_before_leave].yield_offset
+    assert np.linalg.norm(offset) <= ctrl.cfg.ee_yield.max_offset + 1e-12
+    # Gone at t_leave + 0.8 s: back under 5 mm within ln(40)/k_y = 2.5 s, and at rest on p0.
+    k_back = round((t_leave + 0.8 + 2.5) / DT)
+    assert np.linalg.norm(pos[k_back] - P0) < 5e-3
+    assert np.all(np.isfinite([o.u for o in outs]))
+    # Without the yielding reference the same scenario gives way by about 5 mm only.
+    _, plain, _ = tool_scenario(robot, profile, t_leave=t_leave)
+    plain_pos = np.array([o.frame.tool_position for o in plain.run(t_leave)])
+    assert ((P0 - plain_pos) @ direction).max() < 0.01
