@@ -218,21 +218,24 @@ def test_killing_the_commanding_process_stops_the_robot_and_the_bridge_reports_i
                          what='controller silent on hsc/status')
     assert report.level == DiagnosticStatus.WARN
     stop = wait_diag(diag, ROBOT, lambda v: v.get('stop.cause') == 'host_zero', timeout=10.0)
-    # On mock_nx100's clock, from the controller's last message: the bridge's 10 ms, then
-    # the slowing at 20 rad/s^2 (25 ms from 0.5 rad/s); a few cycles of margin for this
-    # shared machine. The slowing itself follows the drive's limit (up to its last cycle).
+    link = wait_diag(diag, BRIDGE, lambda v: int(v['controller_timeouts']) >= 1)
+    # On mock_nx100's clock, from the controller's last message: the bridge's 10 ms, then the
+    # slowing at the drive's 20 rad/s^2 (25 ms from 0.5 rad/s). Each loop may notice one
+    # period late, and the slowing may end one period late: those periods are measured
+    # (the longest cycle of each loop), since this machine is shared.
+    robot_p = max(float(stop['loop.period_max_ms']), 2.5)
+    bridge_p = max(float(link['loop.period_max_ms']), 2.5)
     elapsed, slowing = float(stop['stop.since_source_ms']), float(stop['stop.slowing_ms'])
     decel_ms = float(stop['stop.slowing_speed']) / 20.0 * 1e3
-    assert elapsed <= 10.0 + decel_ms + 20.0, stop
-    assert decel_ms - 0.5 <= slowing <= decel_ms + 10.0, stop  # + the last, maybe late, cycle
-    assert float(stop['stop.slowed_after_source_ms']) >= 10.0 - 0.5, stop  # not before the
-    # bridge's timeout (less the clock-free estimate's error, the one-way latency)
+    began = float(stop['stop.slowed_after_source_ms'])
+    assert 10.0 - 0.5 <= began <= 10.0 + bridge_p + robot_p + 1.0, stop  # the bridge's limit
+    assert decel_ms - 0.5 <= slowing <= decel_ms + robot_p, stop  # the drive's limit
+    assert elapsed <= 10.0 + decel_ms + bridge_p + 2 * robot_p + 1.0, stop
+    assert 0.0 < float(stop['stop.slowing_speed']) <= 0.5 + 1e-9
     states.clear()
     rest = states.wait(timeout=5.0)
     assert rest.velocity[0] == 0.0
-    link = wait_diag(diag, BRIDGE, lambda v: int(v['controller_timeouts']) >= 1)
-    assert 'commanding zero velocity' in link['last_event']
-    assert 'commanding zero velocity' in bridge.output()
+    assert 'commanding zero velocity' in bridge.output()  # and logged
 
 
 def test_loss_reordering_and_duplicates_are_survived_and_accounted_exactly(ros):

@@ -289,13 +289,15 @@ def test_killing_the_bridge_lets_the_robot_watchdog_ramp_to_rest(ros):
     v = wait_robot(diag, lambda v: v.get('stop.cause') == 'watchdog', timeout=10.0,
                    what='the watchdog stop')
     # On mock_nx100's clock from the last valid command: 3.5 cycles (7 ms) of silence, then
-    # the ramp at 5 rad/s^2 (80 ms from 0.4 rad/s); a few cycles of margin for this shared
-    # machine. The ramp itself follows the deceleration limit (up to its last cycle).
+    # the ramp at 5 rad/s^2 (80 ms from 0.4 rad/s). The loop may notice one period late and
+    # the ramp may end one period late: the longest period is measured (a shared machine).
+    period = max(float(v['loop.period_max_ms']), 2.5)
     elapsed, slowing = float(v['stop.since_valid_ms']), float(v['stop.slowing_ms'])
     decel_ms = float(v['stop.slowing_speed']) / 5.0 * 1e3
-    assert elapsed <= 7.0 + decel_ms + 20.0, v
-    assert decel_ms - 0.5 <= slowing <= decel_ms + 10.0, v  # + the last, maybe late, cycle
-    assert float(v['stop.slowed_after_valid_ms']) > 7.0, v  # not before 3.5 silent cycles
+    began = float(v['stop.slowed_after_valid_ms'])
+    assert 7.0 < began <= 7.0 + period, v  # not before, nor long after, 3.5 silent cycles
+    assert decel_ms - 0.5 <= slowing <= decel_ms + period, v  # the deceleration limit
+    assert elapsed <= 7.0 + decel_ms + 2 * period, v
     assert 0.0 < float(v['stop.slowing_speed']) <= 0.4 + 1e-9
     assert v['drive.state'] == 'STOPPED' and float(v['drive.max_speed']) == 0.0
     assert 'at rest (watchdog)' in nx.output()
