@@ -81,8 +81,8 @@ controller:
       replan_error: 0.01         # m: a new goal starts from the measured pose beyond this
     ee_yield:                    # beyond eq. 22 (core/yielding.py); off = the paper's law
       enabled: false
-      return_rate: 1.5           # 1/s, k_y: the offset relaxes back to the task
-      max_offset: 0.3            # m
+      return_rate: 2.0           # 1/s, k_y: the offset relaxes back to the task
+      max_offset: 0.1            # m (larger offsets stalled Experiment 2 at a joint limit)
     topics:
       command: forward_velocity_controller/commands
       joint_states: joint_states

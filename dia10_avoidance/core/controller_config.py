@@ -141,9 +141,11 @@ class YieldConfig:
     enabled: bool = param(False, 'let the reference position give way to the end-effector '
                           'repulsion: o_dot = f_r - return_rate o (off: eq. 22 as in the '
                           'paper, the tool gives way by at most ee_v_max / kp)')
-    return_rate: float = param(1.5, 'k_y: rate at which the offset returns to the task',
+    return_rate: float = param(2.0, 'k_y: rate at which the offset returns to the task',
                                low=0.05, high=50.0, unit='1/s')
-    max_offset: float = param(0.3, 'largest offset of the reference from the task', low=0.0,
+    max_offset: float = param(0.1, 'largest offset of the reference from the task (larger '
+                              'offsets can drive the local law into a joint limit it cannot '
+                              'leave: 0.15-0.3 m stalled Experiment 2)', low=0.0,
                               low_open=True, high=1.0, unit='m')
 
 

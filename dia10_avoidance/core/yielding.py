@@ -10,10 +10,12 @@ velocity and relaxes back to zero,
     p_d' = p_d + o,   p_d_dot' = p_d_dot + o_dot,                               (Y2)
 
 and eq. (22) is applied to p_d'. For a still obstacle the offset settles at o = f_r / k_y
-(up to v_max / k_y: 0.23 m for k_y = 1.5 1/s), and the tool at p_d + o + f_r / K_p. As f_r
-decays with the distance (eq. 19) the tool stops where the repulsion balances the return,
-and once the obstacle has left (f_r = 0) the offset decays as exp(-k_y t): from 0.2 m to
-under 5 mm in ln(40) / k_y = 2.5 s. The feed-forward o_dot keeps the position error small
+(v_max / k_y = 0.175 m for k_y = 2 1/s, clamped at o_max = 0.1 m by default), and the tool
+at p_d + o + f_r / K_p. As f_r decays with the distance (eq. 19) the tool stops where the
+repulsion balances the return, and once the obstacle has left (f_r = 0) the offset decays as
+exp(-k_y t): from 0.1 m to under 5 mm in ln(20) / k_y = 1.5 s. o_max is kept small because
+the law is local: a larger offset can take the arm into a joint limit it does not leave
+(Experiment 2 stalled with 0.15 m and 0.3 m). The feed-forward o_dot keeps the position error small
 while the offset moves, so the tool follows p_d' instead of lagging behind it.
 
 Integration is semi-implicit (unconditionally stable for any k_y dt):

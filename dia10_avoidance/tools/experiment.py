@@ -34,7 +34,20 @@ EXPERIMENTS = {
     'exp1': 'package://dia10_avoidance/scenarios/exp1_regulation.yaml',
     'exp2': 'package://dia10_avoidance/scenarios/exp2_waypoints.yaml',
 }
-VARIANTS = (('without_avoidance', False), ('with_avoidance', True))
+# (label, avoidance on, yielding reference on): the paper's law with and without avoidance,
+# and the same with the reference giving way to the end-effector repulsion (core/yielding.py).
+VARIANTS = (('without_avoidance', False, False), ('with_avoidance', True, False),
+            ('with_avoidance_yielding', True, True))
+
+
+def _variant(scenario: Scenario, avoidance: bool, yielding: bool) -> Scenario:
+    if not yielding:
+        return scenario.variant(avoidance=avoidance)
+    overrides = dict(scenario.document.get('overrides') or {})
+    controller = dict(overrides.get('controller') or {})
+    controller['ee_yield'] = {**dict(controller.get('ee_yield') or {}), 'enabled': True}
+    overrides['controller'] = controller
+    return scenario.variant(avoidance=avoidance, overrides=overrides)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -82,8 +95,8 @@ def run_experiment(name: str, scenario: Scenario, output: Path, plots: bool = Tr
 
     runs = []
     figures: dict[str, Any] = {}
-    for label, on in VARIANTS:
-        variant = scenario.variant(avoidance=on)
+    for label, on, yielding in VARIANTS:
+        variant = _variant(scenario, on, yielding)
         log(f'{name}: {label.replace("_", " ")} ({variant.duration:g} s simulated)')
         result = run_scenario(variant)
         (output / f'{name}_{label}.json').write_text(
@@ -91,6 +104,7 @@ def run_experiment(name: str, scenario: Scenario, output: Path, plots: bool = Tr
         figures[label] = key_figures(result.summary)
         runs.append((label.replace('_', ' '), result.series))
     without, with_ = figures['without_avoidance'], figures['with_avoidance']
+    yielding = figures['with_avoidance_yielding']
     out: dict[str, Any] = {
         'scenario': scenario.source, 'duration_s': scenario.duration, **figures,
         'outcome': {
@@ -101,6 +115,13 @@ def run_experiment(name: str, scenario: Scenario, output: Path, plots: bool = Tr
                                  else with_['min_clearance_m'] - without['min_clearance_m']),
             'arm_gave_way_m': with_['position_error_max_m'],
             'back_under_settle_after_leaving': with_['back_under_settle_at_s'] is not None,
+            'contact_with_yielding': bool(yielding['contact']),
+            'clearance_gain_with_yielding_m': (
+                None if None in (yielding['min_clearance_m'], without['min_clearance_m'])
+                else yielding['min_clearance_m'] - without['min_clearance_m']),
+            'arm_gave_way_with_yielding_m': yielding['position_error_max_m'],
+            'back_under_settle_after_leaving_with_yielding':
+                yielding['back_under_settle_at_s'] is not None,
         }}
     if plots:
         from . import _plots

@@ -234,7 +234,7 @@ def test_with_the_yielding_reference_the_tool_gives_way_by_centimetres_and_retur
     assert push[k_before_leave] > 0.04  # eight times the plain eq. 22 figure
     offset = outs[k_before_leave].yield_offset
     assert np.linalg.norm(offset) <= ctrl.cfg.ee_yield.max_offset + 1e-12
-    # Gone at t_leave + 0.8 s: back under 5 mm within ln(40)/k_y = 2.5 s, and at rest on p0.
+    # Gone at t_leave + 0.8 s: back under 5 mm within ln(20)/k_y = 1.5 s (+1 s of margin).
     k_back = round((t_leave + 0.8 + 2.5) / DT)
     assert np.linalg.norm(pos[k_back] - P0) < 5e-3
     assert np.all(np.isfinite([o.u for o in outs]))
