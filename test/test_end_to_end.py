@@ -111,8 +111,10 @@ def test_person_approaching_the_tool_makes_the_arm_give_way_and_return(ros, robo
     before = t < 1.0
     assert np.linalg.norm(tool[before] - P0, axis=1).max() < 1e-3
     # The tool gives way: its displacement from p0 points away from the person.
-    assert away[near].max() > 1e-3, (away[near].max(), np.linalg.norm(tool - P0, axis=1).max())
-    assert away[near].max() < 0.05
+    # config/sim_cell.yaml turns on the yielding reference (core/yielding.py): the tool gives
+    # way by centimetres, bounded by o_max + v_max / K_p = 0.1 + 0.005 m (plus tracking lag).
+    assert away[near].max() > 0.02, (away[near].max(), np.linalg.norm(tool - P0, axis=1).max())
+    assert away[near].max() < 0.1 + 0.005 + 0.02
     # Clearance from the true geometry stays above the threshold.
     assert clearance.min() > 0.02, (clearance.min(), t[int(np.argmin(clearance))])
     # The controller saw the person (AVOIDING) while they were near; commands are finite.

@@ -9,10 +9,12 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
+from ros_harness import PROFILE
 from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2, PointField
 from visualization_msgs.msg import Marker, MarkerArray
 
 from dia10_avoidance.core.body import point_segment_distance, sphere_layout
+from dia10_avoidance.core.config import load_profile
 from dia10_avoidance.core.robot_config import DIA10_JOINTS, DIA10_START
 from dia10_avoidance.nodes._messages import (
     cloud_to_xyz,
@@ -24,6 +26,8 @@ from dia10_avoidance.nodes._messages import (
 from dia10_avoidance.sim.depth_render import Box, DepthCamera, robot_primitives, to_16uc1
 
 pytestmark = pytest.mark.ros
+# The shipped profile's padding: the nodes run with config/dia10.yaml.
+PADDING = load_profile(PROFILE)['cloud_filter'].padding
 
 # A box in front of the arm, below the hand (0.11 m from the nearest link, 0.2 m from the
 # tool at p0 = [0.816, 0.656, 1.337] m): inside the range of influence (0.6 m), between the
@@ -106,7 +110,7 @@ def test_synthetic_arm_and_box_leave_the_box_and_nothing_of_the_arm(ros, robot):
     front = points[np.abs(points[:, 0] - BOX.upper[0]) < 0.005]
     assert np.ptp(front[:, 1]) > 0.2 and np.ptp(front[:, 2]) > 0.3
     # ... and nothing of the arm, which was in the raw cloud
-    assert np.all(_body_distance(robot, q, points) > 0.03)
+    assert np.all(_body_distance(robot, q, points) > PADDING)
     raw_points = cloud_to_xyz(raw.wait(lambda m: m.width > 0, timeout=10.0))
     assert np.sum(_body_distance(robot, q, raw_points) < 0.005) > 500
     # the output keeps the stamp of its source image
@@ -118,7 +122,7 @@ def test_synthetic_arm_and_box_leave_the_box_and_nothing_of_the_arm(ros, robot):
     assert len(array.markers) == len(layout)
     assert all(m.type == Marker.SPHERE for m in array.markers)
     np.testing.assert_allclose(sorted(m.scale.x / 2 for m in array.markers),
-                               sorted(layout.radii + 0.03), atol=1e-9)
+                               sorted(layout.radii + PADDING), atol=1e-9)
 
 
 def _until(action, recorder, predicate, what: str, timeout: float = 20.0):
@@ -135,9 +139,10 @@ def _until(action, recorder, predicate, what: str, timeout: float = 20.0):
 
 
 def test_bad_clouds_and_joint_states_are_dropped_reported_and_fusion_works(ros, robot):
+    pad = PADDING
     profile = ros.profile({'cloud_filter': {
         'cloud_topics': ['cam_a/cloud', 'cam_b/cloud'], 'diagnostics_period': 0.2,
-        'method': 'capsules', 'fusion_max_age': 2.0}})
+        'method': 'capsules', 'fusion_max_age': 2.0, 'padding': pad}})
     diags = ros.subscribe(DiagnosticArray, '/diagnostics')
     out = ros.subscribe(PointCloud2, 'obstacles/points')
     markers = ros.subscribe(MarkerArray, 'obstacles/body_markers')
@@ -194,13 +199,22 @@ def test_bad_clouds_and_joint_states_are_dropped_reported_and_fusion_works(ros, 
     # fusion, with joint states flowing: camera B's points, then camera A's
     ros.node.create_timer(0.02, lambda: joints_pub.publish(
         joint_state(DIA10_JOINTS, DIA10_START, clock.now().to_msg())))
-    first = _until(lambda: pub_b.publish(cloud(near_b)), out, lambda m: m.width > 0,
-                   'camera B points')
+    def publish_b():
+        # A joint state at the cloud's stamp first: the timer's stream can lag under load.
+        stamp = clock.now().to_msg()
+        joints_pub.publish(joint_state(DIA10_JOINTS, DIA10_START, stamp))
+        pub_b.publish(cloud(near_b, stamp=stamp))
+
+    first = _until(publish_b, out, lambda m: m.width > 0, 'camera B points')
     np.testing.assert_allclose(cloud_to_xyz(first), near_b, atol=1e-6)
     stamps = []
 
     def publish_a():
+        # B again too, so a fresh view of B is there to fuse with (fusion_max_age) even when
+        # the first tries are lost to a best-effort reader under load.
         stamps.append(clock.now().to_msg())
+        joints_pub.publish(joint_state(DIA10_JOINTS, DIA10_START, stamps[-1]))
+        pub_b.publish(cloud(near_b, stamp=stamps[-1]))
         pub_a.publish(cloud(near_a, stamp=stamps[-1]))
 
     fused = _until(publish_a, out, lambda m: m.width == 2, 'fused points')
@@ -225,6 +239,6 @@ def test_bad_clouds_and_joint_states_are_dropped_reported_and_fusion_works(ros, 
     assert sorted(round(m.scale.z, 6) for m in cylinders) == sorted(
         round(length, 6) for length in lengths if length > 0)
     assert math.isclose(min(m.scale.x for m in array.markers),
-                        2 * (min(s.radius for s in robot.shapes) + 0.03))
+                        2 * (min(s.radius for s in robot.shapes) + pad))
     assert proc.alive()
     assert 'dropped a cloud' in proc.output()
