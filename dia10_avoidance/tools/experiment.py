@@ -6,14 +6,16 @@ Experiment 1 (scenarios/exp1_regulation.yaml): regulation of the tool at p0 = [0
 0.656, 1.337] m, R0 = I, while a person walks up to the arm, reaches for the tool and walks
 away. Experiment 2 (scenarios/exp2_waypoints.yaml): the four way-points of a rectangle in
 the plane x = 0.816 m at constant orientation while a person approaches twice and leaves.
-Each runs twice in simulated time (dia10_avoidance/sim/runner.py) with the shipped
+Each runs three times in simulated time (dia10_avoidance/sim/runner.py) with the shipped
 profile's parameters (the paper's: K_p = K_o = 70, alpha = -0.01, k_LO = 5, eta_lim = 0.6 m,
-v_max = 0.35 m/s, rho = 0.6 m, b = 9): with both avoidance layers, and with none.
+v_max = 0.35 m/s, rho = 0.6 m, b = 9): with both avoidance layers, with none, and with both
+plus the yielding reference (controller.ee_yield, beyond the paper).
 
 DIR receives, per experiment, figures like the paper's Figs. 5-11 (``<exp>_path.png``: the
 tool path; ``<exp>_errors.png``: e_p components, ||e_qv|| and the true clearance over time;
 ``<exp>_controls.png``: the joint control signals), each run's full result
-(``<exp>_with_avoidance.json``, ``<exp>_without_avoidance.json``) and ``summary.json``; the
+(``<exp>_with_avoidance.json``, ``<exp>_without_avoidance.json``,
+``<exp>_with_avoidance_yielding.json``) and ``summary.json``; the
 summary is also the last stdout line. docs/experiments.md says how to read them.
 """
 
