@@ -65,7 +65,8 @@ def test_ros_run_agrees_with_simulated_time(tmp_path, capsys):
     Stated tolerances: the minimum clearance within 2 cm (the people are placed at the
     stamps of a live, jittery pipeline, and the arm moves by millimetres), the final
     position error below 1 mm in simulated time and 5 mm live (measured 1.35 mm once in a
-    full-suite run: the live return can still be finishing after a late stale stretch), contact in both (the hand reaches the tool), and
+    full-suite run: the live return can still be finishing after a late stale stretch),
+    contact in both (the hand reaches the tool), and
     obstacle data reaching the live controller (AVOIDING). The largest position error is
     not compared: a live run on a loaded machine sees stale joint states and stale obstacle
     data that the simulated run does not (sim_camera drops late frames; the controller
