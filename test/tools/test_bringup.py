@@ -202,14 +202,17 @@ def test_a_node_that_finishes_stops_the_others_cleanly(ros, tmp_path):
     profile = write_profile(tmp_path, {
         'bringup': {'nodes': ['mock_robot', 'bag_player']},
         'bag_player': {'bag': str(bag), 'wait_for_subscribers': 1}})
-    states = ros.subscribe(JointState, 'joint_states')
     notes = ros.subscribe(String, 'notes')
     proc = start_bringup(ros, profile)
-    states.wait(timeout=60.0, what='joint_states')
-    assert [m.data for m in notes.wait_count(3, timeout=30.0)] == ['note 0', 'note 1', 'note 2']
+    # bag_player starts once this test's subscriber is there and is done 0.3 s later; that can
+    # be before mock_robot's joint_states reach us, so mock_robot's run is read from the log.
+    assert [m.data for m in notes.wait_count(3, timeout=60.0)] == ['note 0', 'note 1', 'note 2']
     assert proc.wait(timeout=60.0) == 0
-    summary = json.loads(proc.output().strip().splitlines()[-1])
+    text = proc.output()
+    summary = json.loads(text.strip().splitlines()[-1])
     assert summary['stopped_by'] == 'bag_player exited with code 0' and summary['ok']
+    assert summary['exit_codes']['mock_robot'] == 0
+    assert re.search(r'^\[mock_robot\] +\[INFO\] .*simulating', text, re.MULTILINE), text
 
 
 @pytest_ros
