@@ -46,6 +46,11 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None,
     except ConfigError as exc:
         print(f'[FATAL] configuration error: {exc}', file=sys.stderr, flush=True)
         code = EXIT_CONFIG
+    except Exception:
+        # rclpy can raise from a take in flight while Ctrl-C / SIGTERM shuts the context
+        # down (seen: RuntimeError 'Unable to convert call argument'); that is a clean stop.
+        if node is None or node.context.ok():
+            raise
     finally:
         if node is not None:
             close = getattr(node, 'close', None)
