@@ -9,13 +9,11 @@ waiting on topics with timeouts, never by fixed sleeps.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-import fcntl
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from typing import Any
@@ -26,24 +24,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
+from dia10_avoidance.tools._ros_domain import claim_domain as _claim_domain
+
 ROOT = Path(__file__).resolve().parents[1]
 PROFILE = ROOT / 'config' / 'dia10.yaml'
-_LOCK_DIR = Path(tempfile.gettempdir()) / 'dia10_avoidance_domains'
-
-
-def _claim_domain() -> tuple[int, Any]:
-    _LOCK_DIR.mkdir(exist_ok=True)
-    start = os.getpid() % 100
-    for k in range(100):
-        domain = 1 + (start + k) % 100
-        handle = open(_LOCK_DIR / f'{domain}.lock', 'w')  # noqa: SIM115 held while in use
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError('no free ROS_DOMAIN_ID in 1..100')
 
 
 class NodeProcess:

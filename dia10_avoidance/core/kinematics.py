@@ -307,7 +307,6 @@ def solve_ik(
     q = np.array(q_start, dtype=float)
     lo, hi = robot.theta_lower, robot.theta_upper
     mid = 0.5 * (lo + hi)
-    hi - lo
     err = np.inf
     for _ in range(iterations):
         state = robot.compute(q)

@@ -18,7 +18,6 @@ The percentiles are those of the bridge's window of the last duration * rate sam
 from __future__ import annotations
 
 import argparse
-import fcntl
 import math
 import os
 from pathlib import Path
@@ -33,9 +32,9 @@ import time
 import yaml
 
 from dia10_avoidance.core.resources import resolve
+from dia10_avoidance.tools._ros_domain import claim_domain as _claim_domain
 
 ROOT = Path(__file__).resolve().parents[2]
-_LOCK_DIR = Path(tempfile.gettempdir()) / 'dia10_avoidance_domains'
 BRIDGE, ROBOT = 'hsc_bridge: link', 'mock_nx100: robot'
 
 
@@ -64,22 +63,6 @@ def _free_ports(count: int) -> list[int]:
     finally:
         for s in socks:
             s.close()
-
-
-def _claim_domain():
-    """A ROS_DOMAIN_ID in 1..100 no test or benchmark on this machine is using."""
-    _LOCK_DIR.mkdir(exist_ok=True)
-    start = os.getpid() % 100
-    for k in range(100):
-        domain = 1 + (start + k) % 100
-        handle = open(_LOCK_DIR / f'{domain}.lock', 'w')  # noqa: SIM115 held while in use
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError('no free ROS_DOMAIN_ID in 1..100')
 
 
 def _cpu_seconds(pid: int) -> float:

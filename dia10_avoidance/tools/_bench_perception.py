@@ -23,7 +23,6 @@ Also ``render_ms.<WxH>``: the ray caster's time per frame of the benchmark scene
 from __future__ import annotations
 
 import argparse
-import fcntl
 import math
 import os
 from pathlib import Path
@@ -45,6 +44,7 @@ from ..core.robot_config import DIA10_JOINTS
 from ..nodes import _blas_threads
 from ..sim.depth_render import DepthCamera, robot_primitives, room, standing_person
 from ..sim.kinect import KinectNoise
+from ._ros_domain import claim_domain as _claim_domain
 
 RESOLUTIONS = {'320x240': 320, '640x480': 640}
 
@@ -200,23 +200,6 @@ def memory_growth(profile, robot, q, method: str, frames: int, resolution: str) 
 
 
 # 2. latency through the real nodes --------------------------------------------------------
-def _claim_domain() -> tuple[int, object]:
-    """A ROS_DOMAIN_ID of our own, locked like the test harness's (no shared domain)."""
-    lock_dir = Path(tempfile.gettempdir()) / 'dia10_avoidance_domains'
-    lock_dir.mkdir(exist_ok=True)
-    start = (os.getpid() * 7) % 100
-    for k in range(100):
-        domain = 1 + (start + k) % 100
-        handle = open(lock_dir / f'{domain}.lock', 'w')  # noqa: SIM115 held while in use
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError('no free ROS_DOMAIN_ID in 1..100')
-
-
 FASTDDS_SHM_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
 <!-- Fast DDS: a shared-memory segment large enough for 640 x 480 depth images (0.6 MB) and
      raw clouds (up to 3.7 MB); UDPv4 stays for discovery. See docs/perception.md. -->

@@ -16,13 +16,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import contextlib
-import fcntl
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from typing import Any
@@ -37,26 +35,10 @@ from ..core.section_registry import SECTIONS
 from ..sim.people import capsule_distances
 from ..sim.runner import Series, orientation_error_norm, robot_model, summarise
 from ..sim.scenario import Scenario, dump_params
+from ._ros_domain import claim_domain
 
 NODES = ('mock_robot', 'sim_camera', 'depth_ingest', 'cloud_filter', 'controller')
 PACKAGE = 'dia10_avoidance'
-_LOCK_DIR = Path(tempfile.gettempdir()) / 'dia10_avoidance_domains'  # as test/ros_harness
-
-
-def claim_domain() -> tuple[int, Any]:
-    """A ROS_DOMAIN_ID in 1..100 held by a file lock (shared with the test harness)."""
-    _LOCK_DIR.mkdir(exist_ok=True)
-    start = os.getpid() % 100
-    for k in range(100):
-        domain = 1 + (start + k) % 100
-        handle = open(_LOCK_DIR / f'{domain}.lock', 'w')  # noqa: SIM115 held while in use
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError('no free ROS_DOMAIN_ID in 1..100')
 
 
 def live_params(scenario: Scenario) -> dict[str, Any]:

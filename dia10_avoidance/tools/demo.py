@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 import contextlib
-import fcntl
 import json
 import math
 import os
@@ -38,7 +37,6 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from typing import Any
@@ -53,31 +51,19 @@ from ..core.kinematics import RobotModel, quaternion_to_matrix
 from ..core.params import ConfigError
 from ..core.resources import resolve
 from ..sim.people import Crowd, min_clearance, segment_distances
+from . import _ros_domain
 from .bringup import Bringup, bringup_section, check_installed, profile_path
 
 NS = 1_000_000_000
-_LOCK_DIR = Path(tempfile.gettempdir()) / 'dia10_avoidance_domains'
 DEFAULT_SCENARIO = 'package://dia10_avoidance/scenarios/demo_exp1.yaml'
 
 
 # set-up ----------------------------------------------------------------------------------
 
 def claim_domain(first: int = 101, last: int = 200) -> tuple[int, Any]:
-    """A ROS_DOMAIN_ID of our own (a lock file per id, as the test harness does; the range
-    differs from the tests' 1..100 so a demo never shares a domain with a test)."""
-    _LOCK_DIR.mkdir(exist_ok=True)
-    span = last - first + 1
-    start = os.getpid() % span
-    for k in range(span):
-        domain = first + (start + k) % span
-        handle = open(_LOCK_DIR / f'{domain}.lock', 'w')  # noqa: SIM115 held while in use
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError(f'no free ROS_DOMAIN_ID in {first}..{last}')
+    """A ROS_DOMAIN_ID of our own (tools/_ros_domain.py); the range differs from the tests'
+    1..100 so a demo never shares a domain with a test."""
+    return _ros_domain.claim_domain(first, last)
 
 
 def write_profile(base: Path, scenario: str, seed: int | None, out: Path,
