@@ -95,6 +95,10 @@ def test_frames_are_the_ray_cast_cell_at_the_joint_state_with_kinect_intrinsics(
     assert 0.025 < np.median(gaps) < 0.15
 
 
+# Retried up to twice: on the 2-core machine, under a full-suite run, a 640x480 frame
+# (0.6 MB, above Fast DDS's 0.5 MB shared-memory segment, so fragmented best-effort UDP)
+# was once not delivered at all within 60 s. A failure three times running still fails.
+@pytest.mark.flaky(reruns=2)
 def test_people_of_the_scenario_are_rendered_at_scenario_time_640(ros, robot, tmp_path):
     images = ros.subscribe(Image, 'camera/depth/image_raw', qos_profile_sensor_data)
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -57,7 +57,10 @@ def test_help_names_the_format(capsys):
 
 
 @pytest.mark.ros
+# Retried up to twice: five live node processes on 2 cores sometimes run with obstacle data
+# stale most of the time (86 % once in a full-suite run), and then never report AVOIDING.
 @pytest.mark.slow
+@pytest.mark.flaky(reruns=2)
 def test_ros_run_agrees_with_simulated_time(tmp_path, capsys):
     """The same short scenario through sim_camera, depth_ingest, cloud_filter, controller and
     mock_robot at real time, and in simulated time.
