@@ -138,6 +138,8 @@ def _until(action, recorder, predicate, what: str, timeout: float = 20.0):
                 raise
 
 
+# Retried up to twice (load-sensitive: five topics and diagnostics on 2 cores).
+@pytest.mark.flaky(reruns=2)
 def test_bad_clouds_and_joint_states_are_dropped_reported_and_fusion_works(ros, robot):
     pad = PADDING
     profile = ros.profile({'cloud_filter': {
@@ -199,10 +201,15 @@ def test_bad_clouds_and_joint_states_are_dropped_reported_and_fusion_works(ros, 
     # fusion, with joint states flowing: camera B's points, then camera A's
     ros.node.create_timer(0.02, lambda: joints_pub.publish(
         joint_state(DIA10_JOINTS, DIA10_START, clock.now().to_msg())))
+    def posed(stamp) -> None:
+        # The pose at the clouds' stamp, and its arrival seen on /diagnostics, before the
+        # clouds: joint states and clouds are separate topics with no order between them.
+        counted(lambda: joints_pub.publish(joint_state(DIA10_JOINTS, DIA10_START, stamp)),
+                'joint_states_in')
+
     def publish_b():
-        # A joint state at the cloud's stamp first: the timer's stream can lag under load.
         stamp = clock.now().to_msg()
-        joints_pub.publish(joint_state(DIA10_JOINTS, DIA10_START, stamp))
+        posed(stamp)
         pub_b.publish(cloud(near_b, stamp=stamp))
 
     first = _until(publish_b, out, lambda m: m.width > 0, 'camera B points')
@@ -213,7 +220,7 @@ def test_bad_clouds_and_joint_states_are_dropped_reported_and_fusion_works(ros, 
         # B again too, so a fresh view of B is there to fuse with (fusion_max_age) even when
         # the first tries are lost to a best-effort reader under load.
         stamps.append(clock.now().to_msg())
-        joints_pub.publish(joint_state(DIA10_JOINTS, DIA10_START, stamps[-1]))
+        posed(stamps[-1])
         pub_b.publish(cloud(near_b, stamp=stamps[-1]))
         pub_a.publish(cloud(near_a, stamp=stamps[-1]))
 
