@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import signal
 
 import pytest
@@ -80,7 +81,8 @@ def test_record_a_real_node_to_sqlite_for_a_duration(ros, tmp_path):
     summary = last_json(proc)
     assert summary['missing'] == ['/not_there']
     assert summary['stopped_by'] == '--duration 1.5 s'
-    assert 'no publisher of /not_there yet' in proc.output()
+    # /joint_states may be listed too when its publisher is discovered after the 2 s wait
+    assert re.search(r'no publisher of [^\n]*/not_there yet', proc.output()), proc.output()
     info = _bagio.bag_info(out, check=True)
     assert info['ok'] and info['storage'] == 'sqlite3'
     assert info['compression']['mode'] == 'message'
