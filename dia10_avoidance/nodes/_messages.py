@@ -123,3 +123,20 @@ def joint_state(names: Sequence[str], positions: np.ndarray, stamp: Time,
     if velocities is not None:
         msg.velocity = [float(v) for v in velocities]
     return msg
+
+
+def take_newest(subscription, attempts: int = 4):
+    """The newest (message, info) waiting on ``subscription`` (an rclpy Subscription), taken
+    straight from the middleware without an executor callback; None when nothing is waiting.
+
+    Used on periodic threads (the 500 Hz controller, sim_camera) that want only the latest
+    joint state: up to ``attempts`` takes drain a small queue, the last one wins.
+    """
+    got = None
+    with subscription.handle:
+        for _ in range(attempts):
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            if taken is None:
+                break
+            got = taken
+    return got

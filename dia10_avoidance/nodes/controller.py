@@ -50,7 +50,7 @@ from ..core.controller_status import ControllerStatus, flag_names
 from ..core.kinematics import RobotModel, quaternion_to_matrix
 from ..core.loop_timing import loop_timing
 from ..core.obstacles import ObstacleSet
-from ._messages import JointPicker, MessageError, cloud_to_xyz
+from ._messages import JointPicker, MessageError, cloud_to_xyz, take_newest
 from ._params import declare_config
 from ._realtime import LoopStats, PeriodicThread
 from ._runner import run
@@ -137,14 +137,7 @@ class Controller(Node):
     # inputs: hand over the newest data only -------------------------------------------------
     def _take_joint_state(self, now: float) -> None:
         """Take the newest joint state from the middleware (control thread)."""
-        sub = self._joint_sub
-        got = None
-        with sub.handle:
-            for _ in range(4):  # depth 1: normally one message at most
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                if taken is None:
-                    break
-                got = taken
+        got = take_newest(self._joint_sub)
         if got is None:
             return
         msg, info = got

@@ -54,7 +54,7 @@ from ..sim.kinect import KinectNoise
 from ..sim.people import Crowd
 from ..sim.scenario import load_scenario
 from . import _blas_threads
-from ._messages import JointPicker, MessageError, ns_to_stamp
+from ._messages import JointPicker, MessageError, ns_to_stamp, take_newest
 from ._params import declare_config
 from ._realtime import PeriodicThread
 from ._runner import run
@@ -146,14 +146,7 @@ class SimCamera(Node):
 
     # inputs -------------------------------------------------------------------------------
     def _take_joint_state(self, now: float) -> None:
-        sub = self._joint_sub
-        got = None
-        with sub.handle:
-            for _ in range(4):  # depth 1: normally one message at most
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                if taken is None:
-                    break
-                got = taken
+        got = take_newest(self._joint_sub)
         if got is None:
             return
         try:
