@@ -83,6 +83,24 @@ controller:
       enabled: false
       return_rate: 2.0           # 1/s, k_y: the offset relaxes back to the task
       max_offset: 0.1            # m (larger offsets stalled Experiment 2 at a joint limit)
+    tracking:                    # obstacle velocities for escape and SSM (docs/escape_and_ssm.md)
+      voxel_size: 0.05           # m
+      cluster_radius: 0.1        # m
+      confirm_hits: 3            # frames before a track reports a velocity
+    escape:                      # beyond eq. 22: turn f_r away from a fast obstacle's path
+      enabled: false             # off = the paper's law
+      rate_threshold: 1.0        # Vdot_r_max of the paper, m/s^2
+      slope: 9.0                 # c of the paper
+    ssm:                         # ISO/TS 15066 speed and separation monitoring
+      enabled: false             # off = the paper's method; on in real_cell.yaml
+      unknown_person_speed: 1.6  # m/s, when the tracker does not know it
+      reaction_time: 0.1         # s
+      sensor_latency: 0.1        # s
+      stop_time: 0.3             # s
+      stop_distance: 0.05        # m
+      intrusion_distance: 0.1    # m, C
+      slow_margin: 0.3           # m: slows from S_p + margin, stops at S_p
+      monitor_range: 3.0         # m
     topics:
       command: forward_velocity_controller/commands
       joint_states: joint_states

@@ -58,6 +58,10 @@ controller:
   ros__parameters:
     ee_yield:                    # give way by centimetres, not f_r/K_p = 5 mm (core/yielding.py)
       enabled: true
+    escape:                      # turn the reaction away from a fast person's path
+      enabled: true
+    ssm:                         # ISO/TS 15066: slow down, protective stop below S_p
+      enabled: true              # measure T_r, T_s and S_s on your robot and set them
     goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1
     goal_orientation: [0.0, 0.0, 0.0, 1.0]
     realtime_priority: 0         # e.g. 80 with rtprio granted (limits.conf)

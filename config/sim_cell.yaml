@@ -67,5 +67,7 @@ controller:
     goal_orientation: [0.0, 0.0, 0.0, 1.0]   # R0 = I
     ee_yield:                    # the live cell gives way by centimetres (core/yielding.py)
       enabled: true
+    escape:                      # turn the reaction away from a fast person's path
+      enabled: true
     reference:
       mode: regulation

@@ -69,5 +69,7 @@ controller:
   ros__parameters:
     ee_yield:                    # give way by centimetres, not f_r/K_p = 5 mm (core/yielding.py)
       enabled: true
+    escape:                      # turn the reaction away from a fast person's path
+      enabled: true
     goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1
     goal_orientation: [0.0, 0.0, 0.0, 1.0]

@@ -10,10 +10,18 @@ One cycle of :meth:`ReactiveController.step` (time ``t`` in seconds on any monot
    obstacle set, stale or not, still repels.
 2. Paused or halted: ramp to rest within the acceleration limit, then hold zero.
 3. Kinematics (control_points.py): tool pose, J (eq. 4), sphere centres.
-4. Reference (references.py) at the reference time tau: p_d, p_d_dot, R_d, omega_d.
-5. Obstacles (obstacles.py): the nearest point of each obstacle to each sphere and the tool.
+4. Obstacles (obstacles.py): the nearest point of each obstacle to each sphere and the tool.
+   Speed and separation monitoring (ssm.py, when ``ssm.enabled``): the separation d (robot
+   surface to the nearest point), the person's speed toward it (the tracked velocities of
+   the obstacle set) and the robot's (grad eta . u of the previous command) give S_p
+   (S1-S5) and a scale s (S6-S7): s slows the reference and the tool speed limits;
+   s = 0 (PROTECTIVE_STOP) ramps the arm to rest within the acceleration limit, the
+   repulsion included, until the monitor lets it resume.
+5. Reference (references.py) at the reference time tau: p_d, p_d_dot, R_d, omega_d.
 6. v_c = [K_p e_p + p_d_dot + f_r; K_o e_o + omega_d] (eq. 11, 13, 21-22), ||v_p|| and
-   ||v_o|| capped at the tool speed limits (direction kept).
+   ||v_o|| capped at the tool speed limits (direction kept). With ``escape.enabled`` f_r of
+   eq. (21) is first turned away from a fast obstacle's path (escape.py, E1-E8) using
+   d f_r/dt and the tracked velocity of the obstacle nearest the tool.
 7. u_task = J_w^+ v_c with W of eq. (8-9), damped near singularities (eq. 7);
    u_null = alpha J_w^# W^-1 sigma, sigma of eq. (16-17) (eq. 14-15).
 8. Limits (motion_limits.py): velocity, acceleration, position guard.
@@ -21,13 +29,15 @@ One cycle of :meth:`ReactiveController.step` (time ``t`` in seconds on any monot
 Whenever the arm was not tracking (start-up, stale joint state, pause, halt, stop for stale
 obstacles) the reference restarts from the *measured* pose at rest toward its target, so
 the arm never jumps. The object holds no clock and no ROS: a node and the scenario runner
-step the same object.
+step the same object. Obstacle sets come from :meth:`ReactiveController.observe` (once per
+cloud, in the caller's cloud thread: it also runs the obstacle tracker when escape or SSM
+needs velocities), :meth:`ReactiveController.step` reads them (once per cycle).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 
 import numpy as np
@@ -36,15 +46,18 @@ from .control_points import ControlFrame, ControlPoints
 from .controller_config import ControllerConfig
 from .controller_status import ControllerStatus, StatusFlags, status_of
 from .ee_repulsion import EndEffectorRepulsion, ee_repulsion
+from .escape import EscapeResult, RepulsionRateFilter, escape
 from .joint_weights import joint_weights
 from .kinematics import RobotModel, quaternion_to_matrix
 from .link_repulsion import LinkRepulsion, link_repulsion
 from .motion_limits import LimitedCommand, MotionLimits, limit_command, ramp_to_zero
+from .obstacle_tracking import ObstacleMotion, ObstacleTracker
 from .obstacles import ObstacleSet
 from .params import ConfigError
 from .pose_control import clamp_norm, orientation_error, pose_control, position_error
 from .pseudo_inverse import weighted_pseudo_inverse
 from .references import PathLimits, PoseSample, ReferenceGenerator
+from .ssm import SsmMonitor, SsmOutput
 from .yielding import YieldingOffset
 
 
@@ -75,6 +88,8 @@ class ControlOutput:
     speed_scale: float = 1.0
     limited: LimitedCommand | None = None
     yield_offset: np.ndarray | None = None  # o of the yielding reference, m (when enabled)
+    ssm: SsmOutput | None = None  # the monitor's decision (when ssm.enabled)
+    escape: EscapeResult | None = None  # the escape law's result (when escape.enabled)
 
 
 class ReactiveController:
@@ -120,6 +135,17 @@ class ReactiveController:
         if cfg.ee_avoidance:
             reach.append(cfg.ee_rho)
         self._reach = max(reach) if reach else 0.0
+        self._query_range = self._reach
+        if cfg.ssm.enabled:
+            self._query_range = max(self._reach, cfg.ssm.monitor_range)
+        # Obstacle velocities for the escape law and the monitor: the tracker is touched
+        # only by observe() (the cloud thread); step() reads the frozen ObstacleMotion.
+        self.tracker = (ObstacleTracker(cfg.tracking)
+                        if cfg.escape.enabled or cfg.ssm.enabled else None)
+        self.ssm = SsmMonitor(cfg.ssm) if cfg.ssm.enabled else None
+        self._rate = (RepulsionRateFilter(cfg.escape.rate_time_constant)
+                      if cfg.escape.enabled else None)
+        self._escape_side: np.ndarray | None = None
         self.yielding = (YieldingOffset(cfg.ee_yield.return_rate, cfg.ee_yield.max_offset)
                          if cfg.ee_yield.enabled else None)
         self._u_prev = np.zeros(self.n)
@@ -132,6 +158,22 @@ class ReactiveController:
         self._halted = False
         self._tracking_error = 0.0  # ||e_p|| of the last cycle, m
         self._measured: tuple[np.ndarray, np.ndarray] | None = None  # last tool pose
+
+    # obstacle sets ----------------------------------------------------------------------------
+    def observe(self, points: np.ndarray, t: float) -> ObstacleSet:
+        """The obstacle set of one cloud (k x 3 points, base frame, m) that arrived at ``t``
+        (s, the clock of :meth:`step`): grouped and indexed (obstacles.py) and, when escape
+        or SSM is on, with the tracked velocities (``motion``). Call it from one thread, once
+        per cloud, in time order (a stamp that goes back restarts the tracker)."""
+        obs = self.cfg.obstacles
+        built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles)
+        if self.tracker is None:
+            return built
+        if self.tracker.time is not None and float(t) <= self.tracker.time:
+            self.tracker.reset()
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        self.tracker.update(pts, float(t))
+        return replace(built, motion=self.tracker.motion)
 
     # commands between cycles ---------------------------------------------------------------
     def set_goal(self, position: Sequence[float], rotation: np.ndarray) -> None:
@@ -270,7 +312,45 @@ class ReactiveController:
             self._restart = False
             if self.yielding is not None:
                 self.yielding.reset()
-        # 4. reference
+            if self._rate is not None:
+                self._rate.reset()
+
+        # 4. obstacles, and speed and separation monitoring
+        links = None
+        ee = None
+        dist = near = None
+        if obstacles is not None and len(obstacles) and self._query_range > 0.0:
+            query = np.vstack([frame.centres, frame.tool_position[None]])
+            dist, near = obstacles.nearest(query, self._query_range)
+            # the fields see only their range of influence (the monitor looks farther)
+            fields = dist if self._query_range <= self._reach else np.where(
+                dist <= self._reach, dist, np.inf)
+            if cfg.link_avoidance:
+                links = link_repulsion(self.points, frame, fields[:-1], near[:-1],
+                                       cfg.link_gain, cfg.link_eta_lim,
+                                       cfg.obstacles.min_distance)
+            if cfg.ee_avoidance:
+                ee = ee_repulsion(frame.tool_position, fields[-1], near[-1], cfg.ee_v_max,
+                                  cfg.ee_rho, cfg.ee_b)
+        if (links is not None and links.active) or (ee is not None and ee.active):
+            flags |= StatusFlags.AVOIDING
+        monitor = None
+        if self.ssm is not None:
+            monitor = self._monitor(frame, dist, near, obstacles, t)
+            if monitor.scale <= 0.0:
+                flags |= StatusFlags.PROTECTIVE_STOP
+                u = ramp_to_zero(self._u_prev, theta_c, self.period, self.limits)
+                self._set_previous(u)
+                self._restart = True
+                reason = reason or (f'protective stop: separation {monitor.separation:.3f} m '
+                                    f'<= S_p {monitor.protective_distance:.3f} m')
+                return ControlOutput(t, u, status_of(flags), flags, reason, frame,
+                                     links=links, ee=ee, ssm=monitor)
+            if monitor.scale < 1.0:
+                flags |= StatusFlags.SPEED_REDUCED
+                speed = min(speed, monitor.scale)
+
+        # 5. reference
         self._tau += speed * dt
         ref = self.reference.sample(self._tau)
         e_p = position_error(ref.position, frame.tool_position)
@@ -278,24 +358,13 @@ class ReactiveController:
         self._tracking_error = float(np.linalg.norm(e_p))
         self._measured = (frame.tool_position, frame.tool_rotation)
 
-        # 5. obstacles
-        links = None
-        ee = None
-        if obstacles is not None and len(obstacles) and self._reach > 0.0:
-            query = np.vstack([frame.centres, frame.tool_position[None]])
-            dist, near = obstacles.nearest(query, self._reach)
-            if cfg.link_avoidance:
-                links = link_repulsion(self.points, frame, dist[:-1], near[:-1],
-                                       cfg.link_gain, cfg.link_eta_lim,
-                                       cfg.obstacles.min_distance)
-            if cfg.ee_avoidance:
-                ee = ee_repulsion(frame.tool_position, dist[-1], near[-1], cfg.ee_v_max,
-                                  cfg.ee_rho, cfg.ee_b)
-        if (links is not None and links.active) or (ee is not None and ee.active):
-            flags |= StatusFlags.AVOIDING
-
         # 6. Cartesian law (with the yielding reference, eq. 22 acts on p_d + o: Y1-Y2)
         f_r = None if ee is None else ee.f_r
+        escaped = None
+        if self._rate is not None:
+            f_r, escaped = self._escape(f_r, obstacles, frame, t)
+            if escaped is not None and escaped.rotation > 0.0:
+                flags |= StatusFlags.ESCAPING
         feed_forward = speed * ref.velocity
         e_law = e_p
         offset = None
@@ -334,4 +403,70 @@ class ReactiveController:
         self._set_previous(limited.u, limited.task, limited.null)
         return ControlOutput(t, limited.u.copy(), status_of(flags), flags, reason, frame, ref,
                              e_p, e_o, v_c, u_task, u_null, links, ee, pinv.sigma_min,
-                             pinv.damping, speed, limited, offset)
+                             pinv.damping, speed, limited, offset, monitor, escaped)
+
+    # beyond the paper: escape and speed and separation monitoring --------------------------
+    def _escape(self, f_r: np.ndarray | None, obstacles: ObstacleSet | None,
+                frame: ControlFrame, t: float) -> tuple[np.ndarray | None, EscapeResult | None]:
+        """f_r of eq. (21) turned by the escape law (E1-E8) when the obstacle nearest the
+        tool is tracked and fast; d f_r/dt is filtered every cycle (E8)."""
+        now = np.zeros(3) if f_r is None or not np.isfinite(f_r).all() else f_r
+        rate = self._rate.update(now, t)
+        motion = None if obstacles is None else obstacles.motion
+        if f_r is None or not np.any(now) or not isinstance(motion, ObstacleMotion):
+            self._escape_side = None
+            return f_r, None
+        v_o = motion.velocity_near(frame.tool_position).velocity[0]
+        result = escape(now, v_o, self.cfg.escape, f_r_dot=rate,
+                        preferred_side=self._escape_side)
+        # keep escaping to the side chosen when the escape began
+        self._escape_side = result.side if result.rotation > 0.0 else None
+        return result.velocity, result
+
+    def _monitor(self, frame: ControlFrame, dist: np.ndarray | None, near: np.ndarray | None,
+                 obstacles: ObstacleSet | None, t: float) -> SsmOutput:
+        """One step of the monitor (S1-S8): separation d from the control spheres' surfaces
+        (and the tool point) to the nearest obstacle point, the person's speed toward that
+        robot point from the tracked velocities (None: unknown, the standard's 1.6 m/s), and
+        the robot's speed toward the obstacles, max_i n_i . c_i_dot with c_i_dot = J_c,i u of
+        the previous command (the tool: J_p u)."""
+        if dist is None or not np.isfinite(dist).any():
+            return self.ssm.step(t, math.inf, 0.0, 0.0)
+        radii = np.append(self.points.radii, 0.0)  # the last row is the tool point
+        k_near = np.argmin(dist, axis=1)
+        rows = np.arange(dist.shape[0])
+        d_row = dist[rows, k_near]
+        seen = np.isfinite(d_row)
+        centres = np.vstack([frame.centres, frame.tool_position[None]])
+        toward = near[rows, k_near] - centres  # from each robot point to its nearest point
+        toward[~seen] = 0.0
+        length = np.where(seen, d_row, 1.0)
+        normals = toward / np.maximum(length, 1e-9)[:, None]
+        gaps = np.where(seen, d_row - radii, np.inf)
+        i = int(np.argmin(gaps))
+        separation = float(max(gaps[i], 0.0)) if gaps[i] > 0.0 else float(gaps[i])
+        robot_point = centres[i] + radii[i] * normals[i]
+        u = self._u_prev
+        spheres = np.flatnonzero(seen[:-1])
+        speeds = [0.0]
+        if len(spheres):
+            speeds.append(float((frame.distance_gradients(spheres, normals[spheres]) @ u).max()))
+        if seen[-1]:
+            speeds.append(float(normals[-1] @ (frame.jacobian[:3] @ u)))
+        return self.ssm.step(t, separation, self._person_speed(obstacles, near[i, k_near[i]],
+                                                               robot_point), max(speeds))
+
+    def _person_speed(self, obstacles: ObstacleSet | None, nearest: np.ndarray,
+                      robot_point: np.ndarray) -> float | None:
+        """v_h for (S2): the largest speed of a confirmed track toward the robot point, if
+        the nearest obstacle point belongs to a confirmed track; else None (unknown: a new
+        obstacle, or points the tracker treats as noise, may be anything, so the monitor
+        assumes the standard's speed)."""
+        motion = None if obstacles is None else obstacles.motion
+        if not isinstance(motion, ObstacleMotion):
+            return None
+        owner = motion.velocity_near(nearest)
+        tc = self.cfg.tracking
+        if owner.track_id[0] < 0 or owner.distance[0] > tc.voxel_size + tc.cluster_radius:
+            return None
+        return motion.approach_speed(robot_point)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .params import ConfigError, param, section
+from .safety_config import EscapeConfig, SsmConfig, TrackerConfig
 
 # Experiment 2: a 0.2 m x 0.2 m rectangle in the plane x = 0.816 m around p0, R = I.
 RECTANGLE = (
@@ -150,6 +151,28 @@ class YieldConfig:
 
 
 @dataclass(frozen=True)
+class ControllerEscapeConfig(EscapeConfig):
+    """The escape law of docs/escape_and_ssm.md inside the controller: off reproduces the
+    paper (eq. 21 acts unchanged)."""
+
+    enabled: bool = param(False, 'turn the end-effector reaction of eq. (21) away from the path '
+                          'of a fast obstacle (E1-E8); needs the obstacle tracker')
+
+
+@dataclass(frozen=True)
+class ControllerSsmConfig(SsmConfig):
+    """Speed and separation monitoring (ISO/TS 15066) inside the controller: off by default
+    in the paper's profile; on in the cell profiles."""
+
+    enabled: bool = param(False, 'scale the command down as the separation approaches S_p '
+                          'and stop below it (S1-S8); needs the obstacle tracker')
+    monitor_range: float = param(
+        3.0, 'obstacle points up to this far from the robot count for the separation; '
+        'farther away the separation reads as clear (keep it above S_p + slow_margin at '
+        'the unknown person speed)', low=0.1, high=20.0, unit='m')
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     """The control law (eq. 7-22) and the real-time loop."""
 
@@ -197,6 +220,11 @@ class ControllerConfig:
     reference: ReferenceConfig = section(ReferenceConfig, 'the desired pose')  # noqa: RUF009
     topics: TopicsConfig = section(TopicsConfig, 'topic names')  # noqa: RUF009
     ee_yield: YieldConfig = section(YieldConfig, 'yielding reference')  # noqa: RUF009
+    tracking: TrackerConfig = section(TrackerConfig, 'obstacle velocities')  # noqa: RUF009
+    escape: ControllerEscapeConfig = section(  # noqa: RUF009
+        ControllerEscapeConfig, 'escape from fast obstacles')
+    ssm: ControllerSsmConfig = section(  # noqa: RUF009
+        ControllerSsmConfig, 'speed and separation monitoring')
 
     def validate(self) -> None:
         norm = sum(c * c for c in self.goal_orientation) ** 0.5

@@ -2,8 +2,9 @@
 reports) and the set of conditions behind it.
 
 The code is the most severe active condition, in this order (highest first):
-HALTED, PAUSED, JOINT_STATE_STALE, OBSTACLE_STALE, JOINT_LIMIT, DECELERATING_SINGULARITY,
-AVOIDING, NORMAL. The flags keep every active condition for the diagnostics.
+HALTED, PAUSED, JOINT_STATE_STALE, PROTECTIVE_STOP, OBSTACLE_STALE, SPEED_REDUCED,
+JOINT_LIMIT, DECELERATING_SINGULARITY, ESCAPING, AVOIDING, NORMAL. The flags keep every
+active condition for the diagnostics.
 """
 
 from __future__ import annotations
@@ -22,6 +23,9 @@ class ControllerStatus(enum.IntEnum):
     JOINT_STATE_STALE = 5  # joint state missing, old or not finite: zero command
     PAUSED = 6  # ~/pause true: decelerating to rest, then holding zero
     HALTED = 7  # ~/stop: decelerating to rest, latched until ~/pause false
+    PROTECTIVE_STOP = 8  # speed and separation monitoring: separation below S_p, stopping
+    SPEED_REDUCED = 9  # speed and separation monitoring: slowing down or resuming
+    ESCAPING = 10  # the end-effector reaction is turned away from a fast obstacle's path
 
 
 class StatusFlags(enum.IntFlag):
@@ -33,12 +37,17 @@ class StatusFlags(enum.IntFlag):
     JOINT_STATE_STALE = 1 << ControllerStatus.JOINT_STATE_STALE
     PAUSED = 1 << ControllerStatus.PAUSED
     HALTED = 1 << ControllerStatus.HALTED
+    PROTECTIVE_STOP = 1 << ControllerStatus.PROTECTIVE_STOP
+    SPEED_REDUCED = 1 << ControllerStatus.SPEED_REDUCED
+    ESCAPING = 1 << ControllerStatus.ESCAPING
 
 
 _PRIORITY = (
     ControllerStatus.HALTED, ControllerStatus.PAUSED, ControllerStatus.JOINT_STATE_STALE,
-    ControllerStatus.OBSTACLE_STALE, ControllerStatus.JOINT_LIMIT,
-    ControllerStatus.DECELERATING_SINGULARITY, ControllerStatus.AVOIDING,
+    ControllerStatus.PROTECTIVE_STOP, ControllerStatus.OBSTACLE_STALE,
+    ControllerStatus.SPEED_REDUCED, ControllerStatus.JOINT_LIMIT,
+    ControllerStatus.DECELERATING_SINGULARITY, ControllerStatus.ESCAPING,
+    ControllerStatus.AVOIDING,
 )
 
 

@@ -200,6 +200,7 @@ class ObstacleTracker:
         self._t: float | None = None
         self._tree: cKDTree | None = None
         self._voxel_track = np.zeros(0, dtype=np.int64)  # track index of each query voxel
+        self._motion = ObstacleMotion.empty()
 
     @property
     def time(self) -> float | None:
@@ -244,6 +245,7 @@ class ObstacleTracker:
         dead = np.concatenate([dead, np.zeros(len(unmatched), dtype=bool)])
         cluster_track = self._drop(dead, cluster_track)
         self._build_query(clusters, cluster_track)
+        self._motion = self._snapshot()
         return self.tracks
 
     def _predict(self, dt: float) -> None:
@@ -361,6 +363,52 @@ class ObstacleTracker:
                 confirmed=bool(confirmed[i])))
         return out
 
+    @property
+    def motion(self) -> ObstacleMotion:
+        """An immutable snapshot of the queries after the newest frame (safe to hand to
+        another thread: :meth:`update` builds a new one and never changes an old one)."""
+        return self._motion
+
+    def velocity_near(self, points: np.ndarray) -> NearestObstacle:
+        """:meth:`ObstacleMotion.velocity_near` of the newest frame."""
+        return self._motion.velocity_near(points)
+
+    def approach_speed(self, point: np.ndarray, n_sigma: float = 0.0) -> float | None:
+        """:meth:`ObstacleMotion.approach_speed` of the newest frame."""
+        return self._motion.approach_speed(point, n_sigma)
+
+    def _snapshot(self) -> ObstacleMotion:
+        return ObstacleMotion(
+            time=self._t, tree=self._tree, voxel_track=self._voxel_track.copy(),
+            ids=self._ids.copy(), position=self._x[:, 0].copy(), velocity=self._x[:, 1].copy(),
+            speed_sigma=np.sqrt(self._P[:, 1, 1]), confirmed=self.confirmed.copy(),
+            tentative_in_view=bool(np.any(~self.confirmed & (self._misses == 0))))
+
+
+@dataclass(frozen=True)
+class ObstacleMotion:
+    """What the tracker knows after one frame, frozen: the queries of the 500 Hz loop.
+
+    The controller's callback thread updates the tracker with each obstacle set and hands
+    this snapshot, with the obstacle set, to the control loop.
+    """
+
+    time: float | None  # s, stamp of the frame (None: no frame yet)
+    tree: cKDTree | None  # of the clustered voxel centres of the frame
+    voxel_track: np.ndarray  # (V,) track index of each voxel (-1: none)
+    ids: np.ndarray  # (k,) track ids
+    position: np.ndarray  # (k, 3) m
+    velocity: np.ndarray  # (k, 3) m/s
+    speed_sigma: np.ndarray  # (k,) m/s, standard deviation of a velocity component
+    confirmed: np.ndarray  # (k,) bool
+    tentative_in_view: bool  # a new, unconfirmed cluster was seen in the frame
+
+    @classmethod
+    def empty(cls) -> ObstacleMotion:
+        z = np.zeros(0, dtype=np.int64)
+        return cls(None, None, z, z, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0),
+                   np.zeros(0, dtype=bool), False)
+
     def velocity_near(self, points: np.ndarray) -> NearestObstacle:
         """Velocity of the obstacle nearest each of the m query points (m x 3 or 3,).
 
@@ -374,19 +422,19 @@ class ObstacleTracker:
         vel = np.zeros((m, 3))
         sigma = np.full(m, np.inf)
         dist = np.full(m, np.inf)
-        if self._tree is None or m == 0:
+        if self.tree is None or m == 0:
             return NearestObstacle(ids, vel, sigma, dist)
         finite = np.isfinite(q).all(axis=1)
-        d, v = self._tree.query(q[finite])
-        track = self._voxel_track[v]
+        d, v = self.tree.query(q[finite])
+        track = self.voxel_track[v]
         dist[finite] = d
         ok = np.zeros(m, dtype=bool)
         idx = np.full(m, _NO_TRACK, dtype=np.int64)
         idx[finite] = track
         ok[finite] = (track >= 0) & self.confirmed[np.maximum(track, 0)]
-        ids[ok] = self._ids[idx[ok]]
-        vel[ok] = self._x[idx[ok], 1]
-        sigma[ok] = np.sqrt(self._P[idx[ok], 1, 1])
+        ids[ok] = self.ids[idx[ok]]
+        vel[ok] = self.velocity[idx[ok]]
+        sigma[ok] = self.speed_sigma[idx[ok]]
         return NearestObstacle(ids, vel, sigma, dist)
 
     def approach_speed(self, point: np.ndarray, n_sigma: float = 0.0) -> float | None:
@@ -398,17 +446,17 @@ class ObstacleTracker:
         newest frame (an obstacle whose speed is not known yet), 0.0 when there is no track.
         """
         x = np.asarray(point, dtype=float).reshape(3)
-        confirmed = self.confirmed
-        if np.any(~confirmed & (self._misses == 0)):
+        if self.tentative_in_view:
             return None
+        confirmed = self.confirmed
         if not confirmed.any():
             return 0.0
-        p = self._x[confirmed, 0]
-        v = self._x[confirmed, 1]
+        p = self.position[confirmed]
+        v = self.velocity[confirmed]
         r = x[None, :] - p
         norm = np.linalg.norm(r, axis=1)
         u = np.divide(r, norm[:, None], out=np.zeros_like(r), where=norm[:, None] > 1e-9)
         # at the point itself every direction is "toward": use the full speed
         toward = np.where(norm > 1e-9, (v * u).sum(axis=1), np.linalg.norm(v, axis=1))
-        toward = toward + n_sigma * np.sqrt(self._P[confirmed, 1, 1])
+        toward = toward + n_sigma * self.speed_sigma[confirmed]
         return float(max(0.0, toward.max()))

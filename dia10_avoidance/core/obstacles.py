@@ -22,6 +22,7 @@ whose bounding sphere is out of range are skipped without a tree query.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -48,6 +49,9 @@ class ObstacleSet:
     obstacles: tuple[Obstacle, ...]
     time: float
     count: int  # number of points
+    # The tracked velocities of this set (obstacle_tracking.ObstacleMotion), when the
+    # controller estimates them (escape, speed and separation monitoring); else None.
+    motion: Any = None
 
     def __len__(self) -> int:
         return len(self.obstacles)

@@ -67,6 +67,9 @@ _LEVEL = {
     ControllerStatus.JOINT_STATE_STALE: DiagnosticStatus.ERROR,
     ControllerStatus.PAUSED: DiagnosticStatus.WARN,
     ControllerStatus.HALTED: DiagnosticStatus.WARN,
+    ControllerStatus.PROTECTIVE_STOP: DiagnosticStatus.WARN,
+    ControllerStatus.SPEED_REDUCED: DiagnosticStatus.OK,
+    ControllerStatus.ESCAPING: DiagnosticStatus.OK,
 }
 
 
@@ -167,8 +170,8 @@ class Controller(Node):
             self.get_logger().warning(f'dropped an obstacle cloud: {exc}',
                                       throttle_duration_sec=1.0)
             return
-        obs = self.cfg.obstacles
-        built = ObstacleSet.build(points, now, obs.cluster_tolerance, obs.max_obstacles)
+        # grouped and indexed once per cloud (and tracked, when escape or SSM is on)
+        built = self.ctrl.observe(points, now)
         with self._lock:
             self._obstacles = built
 
@@ -302,6 +305,10 @@ class Controller(Node):
                                   values=[KeyValue(key=k, value=_text(v))
                                           for k, v in values.items()])
         msg = DiagnosticArray(status=[status])
+        if self.ctrl.ssm is not None:
+            msg.status.append(_ssm_status(out))
+        if self.ctrl.tracker is not None and obstacles is not None:
+            msg.status.append(_tracking_status(out, obstacles))
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(msg)
 
@@ -334,6 +341,8 @@ class Controller(Node):
         arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.01, 0.02, 0.03
         arrow.color = ColorRGBA(r=1.0, g=0.0, b=0.0, a=1.0)
         f_r = np.zeros(3) if out.ee is None else out.ee.f_r
+        if out.escape is not None:  # the reaction as turned by the escape law
+            f_r = out.escape.velocity
         tip = out.frame.tool_position + f_r  # 1 m per m/s
         arrow.points = [_point(out.frame.tool_position), _point(tip)]
         if not np.any(f_r):
@@ -372,6 +381,52 @@ def _text(value: object) -> str:
     if isinstance(value, float):
         return f'{value:.6g}'
     return str(value)
+
+
+def _ssm_status(out: ControlOutput | None) -> DiagnosticStatus:
+    """Speed and separation monitoring (S1-S8): its state, S_p and the terms behind it."""
+    status = DiagnosticStatus(name='controller: speed and separation monitoring',
+                              hardware_id='controller')
+    ssm = None if out is None else out.ssm
+    if ssm is None:
+        status.level = DiagnosticStatus.STALE
+        status.message = 'no monitored cycle yet'
+        return status
+    status.level = ssm.level
+    status.message = f'{ssm.state.name}: {ssm.message}'
+    t = ssm.terms
+    values = {'state': ssm.state.name, 'state.code': ssm.code, 'scale': ssm.scale,
+              'separation_m': ssm.separation, 'protective_distance_m': ssm.protective_distance,
+              'person_speed_m_s': t.person_speed, 'person_speed_known': t.person_speed_known,
+              'closing_speed_m_s': t.closing_speed, 'robot_speed_m_s': t.robot_speed,
+              'S_h_m': t.s_h, 'S_r_m': t.s_r, 'S_s_m': t.s_s, 'C_m': t.c, 'Z_d_m': t.z_d,
+              'Z_r_m': t.z_r, 'stopped_for_s': ssm.stopped_for, 'protective_stops': ssm.stops}
+    status.values = [KeyValue(key=k, value=_text(v)) for k, v in values.items()]
+    return status
+
+
+def _tracking_status(out: ControlOutput | None, obstacles: ObstacleSet) -> DiagnosticStatus:
+    """Obstacle tracking and the escape law: tracks, their speeds, the escape rotation."""
+    motion = obstacles.motion
+    status = DiagnosticStatus(name='controller: obstacle tracking and escape',
+                              hardware_id='controller', level=DiagnosticStatus.OK)
+    values: dict[str, object] = {}
+    if motion is None:
+        status.message = 'no tracked obstacle set yet'
+    else:
+        confirmed = int(motion.confirmed.sum())
+        speeds = np.linalg.norm(motion.velocity[motion.confirmed], axis=1)
+        status.message = f'{confirmed} confirmed tracks of {len(motion.ids)}'
+        values.update({'tracks': len(motion.ids), 'tracks.confirmed': confirmed,
+                       'tracks.max_speed_m_s': float(speeds.max()) if len(speeds) else 0.0,
+                       'tracks.tentative_in_view': motion.tentative_in_view})
+    esc = None if out is None else out.escape
+    if esc is not None:
+        values.update({'escape.weight': esc.weight,
+                       'escape.target_angle_deg': np.degrees(esc.target_angle),
+                       'escape.rotation_deg': np.degrees(esc.rotation)})
+    status.values = [KeyValue(key=k, value=_text(v)) for k, v in values.items()]
+    return status
 
 
 def main(args=None) -> int:

@@ -9,7 +9,7 @@ configured from the same profile sections, on a simulated clock:
   per camera) -> :func:`~dia10_avoidance.core.depth_projection.depth_image` and
   :class:`DepthProjector` (eq. 23-24; the depth_ingest section) -> :class:`BodyFilter` at
   the joint state of t_c (Steps 1-6; the cloud_filter section; several cameras fused as
-  cloud_filter does) -> :meth:`ObstacleSet.build` (controller.obstacles);
+  cloud_filter does) -> :meth:`ReactiveController.observe` (controller.obstacles);
 - pipeline latency: a frame's obstacles reach the controller at t_c + latency (default one
   camera period, ``pipeline.latency``), and their ``time`` is that arrival, as in the
   controller node;
@@ -201,7 +201,6 @@ class ScenarioRunner:
         self.rngs = [np.random.default_rng(s) for s in seeds]
         cf = scenario.section('cloud_filter')
         self.fusion = CloudFusion(len(self.cameras), round(cf.fusion_max_age * 1e9))
-        self.obstacle_cfg = scenario.section('controller').obstacles
         self.static = scenario.static_primitives()
         self.people = scenario.people
         self._static_depth = [r.render(self.static) for r in self.renderers]
@@ -243,8 +242,8 @@ class ScenarioRunner:
                   arrival: float) -> tuple[np.ndarray, float]:
         w = time.perf_counter()
         pts = self.capture(index, t_c, q)
-        obstacles = ObstacleSet.build(pts, arrival, self.obstacle_cfg.cluster_tolerance,
-                                      self.obstacle_cfg.max_obstacles)
+        # as the controller node's cloud callback does (with the tracker when it is on)
+        obstacles = self.ctrl.observe(pts, arrival)
         return obstacles, time.perf_counter() - w
 
     # the loop -----------------------------------------------------------------------------

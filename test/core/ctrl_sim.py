@@ -57,7 +57,7 @@ class Sim:
     def step(self, theta_override=None, obstacles='auto') -> ControlOutput:
         if obstacles == 'auto':
             if self.cloud is not None and self.t >= self._next_frame - 1e-12:
-                self.obstacles = ObstacleSet.build(self.cloud(self.t), self.t)
+                self.obstacles = self.ctrl.observe(self.cloud(self.t), self.t)
                 self._next_frame += self.camera_period
             elif self.cloud is None and self.t >= self._next_frame - 1e-12:
                 self.obstacles = ObstacleSet.empty(self.t)
