@@ -204,3 +204,51 @@ def test_bad_or_unknown_parameter_stops_the_node_naming_it(ros):
     proc = ros.start('controller', params_file=ros.profile({'controller': {'kpp': 1.0}}))
     assert proc.wait(timeout=30.0) == 2
     assert 'kpp' in proc.output() and 'unknown parameter' in proc.output()
+
+
+def _hand(centre, n=300, radius=0.05, seed=0):
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(n, 3))
+    d *= (radius / np.linalg.norm(d, axis=1))[:, None]
+    return (np.asarray(centre) + d).astype(np.float32)
+
+
+def test_speed_and_separation_monitoring_states_over_dds(ros):
+    """With controller.ssm on: nobody near -> NORMAL; a hand 0.15 m from the tool ->
+    PROTECTIVE_STOP with a zero command and the monitor's diagnostics; the hand withdraws to
+    ~0.5 m and holds still -> the arm resumes (SPEED_REDUCED while ramping / slowed);
+    the hand leaves -> NORMAL."""
+    profile = ros.profile({'controller': {'ssm': {'enabled': True},
+                                          'escape': {'enabled': True},
+                                          'diagnostics_rate_hz': 5.0}})
+    status = ros.subscribe(Int8, 'controller/status')
+    commands = ros.subscribe(Float64MultiArray, CMD)
+    diags = ros.subscribe(DiagnosticArray, 'diagnostics')
+    ros.start('mock_robot', params_file=profile)
+    ctrl_proc = ros.start('controller', params_file=profile)
+    feed = CloudFeed(ros)
+    status.wait(code_is(S.NORMAL), timeout=30.0, what='NORMAL, nobody near')
+    feed.points = _hand(P0 + [0.15, 0.0, 0.0])
+    status.wait(code_is(S.PROTECTIVE_STOP), timeout=10.0, what='PROTECTIVE_STOP')
+    commands.clear()
+    commands.wait(lambda m: not any(m.data), timeout=10.0, what='zero command when stopped')
+
+    def ssm_values(a):
+        for s in a.status:
+            if s.name == 'controller: speed and separation monitoring':
+                return {v.key: v.value for v in s.values}
+        return None
+
+    d = diags.wait(lambda a: (ssm_values(a) or {}).get('state') == 'PROTECTIVE_STOP',
+                   timeout=10.0, what='the monitor diagnostics in a stop')
+    values = ssm_values(d)
+    assert float(values['separation_m']) <= float(values['protective_distance_m'])
+    assert int(values['protective_stops']) >= 1
+    feed.points = _hand(P0 + [0.7, 0.0, 0.0])
+    status.clear()
+    status.wait(code_is(S.SPEED_REDUCED, S.NORMAL, S.AVOIDING), timeout=15.0,
+                what='resuming after the stop')
+    feed.points = np.zeros((0, 3), dtype=np.float32)
+    status.wait(code_is(S.NORMAL), timeout=15.0, what='NORMAL once the hand has left')
+    feed.stop()
+    assert ctrl_proc.alive()
