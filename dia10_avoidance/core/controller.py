@@ -146,6 +146,11 @@ class ReactiveController:
         self._rate = (RepulsionRateFilter(cfg.escape.rate_time_constant)
                       if cfg.escape.enabled else None)
         self._escape_side: np.ndarray | None = None
+        self._stop_rotation: np.ndarray | None = None  # held during an evasive stop
+        # the robot points the monitor watches: sphere indices, their unit vectors toward
+        # the nearest obstacle point, the tool's (None: no obstacle near the tool)
+        self._monitored: tuple[np.ndarray, np.ndarray, np.ndarray | None] = (
+            np.zeros(0, dtype=int), np.zeros((0, 3)), None)
         self.yielding = (YieldingOffset(cfg.ee_yield.return_rate, cfg.ee_yield.max_offset)
                          if cfg.ee_yield.enabled else None)
         self._u_prev = np.zeros(self.n)
@@ -338,14 +343,9 @@ class ReactiveController:
         if self.ssm is not None:
             monitor = self._monitor(frame, dist, near, obstacles, t)
             if monitor.scale <= 0.0:
-                flags |= StatusFlags.PROTECTIVE_STOP
-                u = ramp_to_zero(self._u_prev, theta_c, self.period, self.limits)
-                self._set_previous(u)
-                self._restart = True
-                reason = reason or (f'protective stop: separation {monitor.separation:.3f} m '
-                                    f'<= S_p {monitor.protective_distance:.3f} m')
-                return ControlOutput(t, u, status_of(flags), flags, reason, frame,
-                                     links=links, ee=ee, ssm=monitor)
+                return self._protective_stop(t, frame, theta_c, obstacles, links, ee, monitor,
+                                             flags, reason)
+            self._stop_rotation = None
             if monitor.scale < 1.0:
                 flags |= StatusFlags.SPEED_REDUCED
                 speed = min(speed, monitor.scale)
@@ -378,7 +378,23 @@ class ReactiveController:
         v_o, _ = clamp_norm(v_c[3:], speed * cfg.limits.max_tool_angular_speed)
         v_c = np.concatenate([v_p, v_o])
 
-        # 7. weighted, damped pseudo-inverse and the null-space term
+        # 7-8. weighted, damped pseudo-inverse, the null-space term, the limits
+        limited, pinv, u_task, u_null, flags = self._solve(frame, theta_c, v_c, links, speed,
+                                                           flags)
+        return ControlOutput(t, limited.u.copy(), status_of(flags), flags, reason, frame, ref,
+                             e_p, e_o, v_c, u_task, u_null, links, ee, pinv.sigma_min,
+                             pinv.damping, speed, limited, offset, monitor, escaped)
+
+    def _solve(self, frame: ControlFrame, theta_c: np.ndarray, v_c: np.ndarray,
+               links: LinkRepulsion | None, speed: float, flags: StatusFlags,
+               toward_limit: float | None = None):
+        """Steps 7-8: u_task = J_w^+ v_c (eq. 7-9, damped), u_null = alpha J_w^# W^-1 sigma
+        (eq. 14-17), then the limits; the result becomes the previous command.
+
+        ``toward_limit`` (m/s): scale u_task + u_null down so that no monitored robot point
+        moves toward its nearest obstacle point faster than this (the evasive stop).
+        """
+        cfg = self.cfg
         w = joint_weights(theta_c, self.limits.lower, self.limits.upper,
                           cfg.limits.weight_max)
         pinv = weighted_pseudo_inverse(frame.jacobian, w, cfg.singularity.threshold,
@@ -390,8 +406,11 @@ class ReactiveController:
             u_null = cfg.alpha * pinv.null_motion(links.sigma)
         else:
             u_null = np.zeros(self.n)
-
-        # 8. limits
+        if toward_limit is not None:
+            fastest = self._toward_speed(frame, u_task + u_null)
+            if fastest > toward_limit:
+                scale = toward_limit / fastest
+                u_task, u_null = scale * u_task, scale * u_null
         limited = limit_command(u_task, u_null, self._task_prev, self._null_prev, theta_c,
                                 self.period, self.limits, speed,
                                 pinv.project(self._null_prev) if self._null_prev.any() else None)
@@ -401,9 +420,7 @@ class ReactiveController:
                 or limited.position_bound.any()):
             flags |= StatusFlags.JOINT_LIMIT
         self._set_previous(limited.u, limited.task, limited.null)
-        return ControlOutput(t, limited.u.copy(), status_of(flags), flags, reason, frame, ref,
-                             e_p, e_o, v_c, u_task, u_null, links, ee, pinv.sigma_min,
-                             pinv.damping, speed, limited, offset, monitor, escaped)
+        return limited, pinv, u_task, u_null, flags
 
     # beyond the paper: escape and speed and separation monitoring --------------------------
     def _escape(self, f_r: np.ndarray | None, obstacles: ObstacleSet | None,
@@ -423,6 +440,61 @@ class ReactiveController:
         self._escape_side = result.side if result.rotation > 0.0 else None
         return result.velocity, result
 
+    def _protective_stop(self, t: float, frame: ControlFrame, theta_c: np.ndarray,
+                         obstacles: ObstacleSet | None, links: LinkRepulsion | None,
+                         ee: EndEffectorRepulsion | None, monitor: SsmOutput,
+                         flags: StatusFlags, reason: str) -> ControlOutput:
+        """Separation at or below S_p: the task stops (the reference restarts from the
+        measured pose when the monitor resumes).
+
+        ``ssm.evade_in_stop`` false: the whole command ramps to rest within the acceleration
+        limit (the standard's protective stop). True (beyond ISO/TS 15066, which only asks
+        that the robot not move toward the person): the task's attraction is dropped and the
+        arm ramps toward the avoidance motion alone, v_c = [f_r; K_o e_o] (the tool goes
+        where eq. 21 (or the escape law) pushes it, holding the orientation it had when the
+        stop began) plus the null-space link repulsion, scaled so that no monitored point
+        moves toward its nearest obstacle point faster than ``ssm.evade_toward_speed``.
+        """
+        cfg = self.cfg
+        flags |= StatusFlags.PROTECTIVE_STOP
+        self._restart = True
+        reason = reason or (f'protective stop: separation {monitor.separation:.3f} m '
+                            f'<= S_p {monitor.protective_distance:.3f} m')
+        f_r = None if ee is None or not ee.active else ee.f_r
+        escaped = None
+        if self._rate is not None:
+            f_r, escaped = self._escape(f_r, obstacles, frame, t)
+        pushed = f_r is not None or (links is not None and links.active)
+        if not cfg.ssm.evade_in_stop or not pushed:
+            self._stop_rotation = None
+            u = ramp_to_zero(self._u_prev, theta_c, self.period, self.limits)
+            self._set_previous(u)
+            return ControlOutput(t, u, status_of(flags), flags, reason, frame, links=links,
+                                 ee=ee, ssm=monitor, escape=escaped)
+        if self._stop_rotation is None:
+            self._stop_rotation = frame.tool_rotation.copy()
+        e_o = orientation_error(self._stop_rotation, frame.tool_rotation)
+        v_p = np.zeros(3) if f_r is None else clamp_norm(f_r, cfg.limits.max_tool_speed)[0]
+        v_o, _ = clamp_norm(cfg.ko * e_o, cfg.limits.max_tool_angular_speed)
+        v_c = np.concatenate([v_p, v_o])
+        limited, pinv, u_task, u_null, flags = self._solve(
+            frame, theta_c, v_c, links, 1.0, flags, cfg.ssm.evade_toward_speed)
+        return ControlOutput(t, limited.u.copy(), status_of(flags), flags,
+                             reason + ' (evading)', frame, None, _nan3(), e_o, v_c, u_task,
+                             u_null, links, ee, pinv.sigma_min, pinv.damping, 0.0, limited,
+                             None, monitor, escaped)
+
+    def _toward_speed(self, frame: ControlFrame, u: np.ndarray) -> float:
+        """Largest speed (m/s) of a monitored robot point toward its nearest obstacle point
+        under the joint velocity u (0 when none is monitored)."""
+        spheres, normals, tool_normal = self._monitored
+        speeds = [0.0]
+        if len(spheres):
+            speeds.append(float((frame.distance_gradients(spheres, normals) @ u).max()))
+        if tool_normal is not None:
+            speeds.append(float(tool_normal @ (frame.jacobian[:3] @ u)))
+        return max(speeds)
+
     def _monitor(self, frame: ControlFrame, dist: np.ndarray | None, near: np.ndarray | None,
                  obstacles: ObstacleSet | None, t: float) -> SsmOutput:
         """One step of the monitor (S1-S8): separation d from the control spheres' surfaces
@@ -431,6 +503,7 @@ class ReactiveController:
         the robot's speed toward the obstacles, max_i n_i . c_i_dot with c_i_dot = J_c,i u of
         the previous command (the tool: J_p u)."""
         if dist is None or not np.isfinite(dist).any():
+            self._monitored = (np.zeros(0, dtype=int), np.zeros((0, 3)), None)
             return self.ssm.step(t, math.inf, 0.0, 0.0)
         radii = np.append(self.points.radii, 0.0)  # the last row is the tool point
         k_near = np.argmin(dist, axis=1)
@@ -446,15 +519,11 @@ class ReactiveController:
         i = int(np.argmin(gaps))
         separation = float(max(gaps[i], 0.0)) if gaps[i] > 0.0 else float(gaps[i])
         robot_point = centres[i] + radii[i] * normals[i]
-        u = self._u_prev
         spheres = np.flatnonzero(seen[:-1])
-        speeds = [0.0]
-        if len(spheres):
-            speeds.append(float((frame.distance_gradients(spheres, normals[spheres]) @ u).max()))
-        if seen[-1]:
-            speeds.append(float(normals[-1] @ (frame.jacobian[:3] @ u)))
+        self._monitored = (spheres, normals[spheres], normals[-1] if seen[-1] else None)
+        robot_speed = self._toward_speed(frame, self._u_prev)
         return self.ssm.step(t, separation, self._person_speed(obstacles, near[i, k_near[i]],
-                                                               robot_point), max(speeds))
+                                                               robot_point), robot_speed)
 
     def _person_speed(self, obstacles: ObstacleSet | None, nearest: np.ndarray,
                       robot_point: np.ndarray) -> float | None:

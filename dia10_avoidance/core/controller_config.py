@@ -166,6 +166,14 @@ class ControllerSsmConfig(SsmConfig):
 
     enabled: bool = param(False, 'scale the command down as the separation approaches S_p '
                           'and stop below it (S1-S8); needs the obstacle tracker')
+    evade_in_stop: bool = param(
+        True, 'in a protective stop the task stops but the avoidance goes on (the tool '
+        'yields to eq. 21, the links to eq. 17), never moving toward an obstacle faster than '
+        'evade_toward_speed; false: the whole command ramps to rest (ISO/TS 15066 as '
+        'written, a person reaching into the stopped arm then touches it)')
+    evade_toward_speed: float = param(
+        0.02, 'in an evasive stop no monitored robot point moves toward its nearest obstacle '
+        'point faster than this', low=0.0, high=0.5, unit='m/s')
     monitor_range: float = param(
         3.0, 'obstacle points up to this far from the robot count for the separation; '
         'farther away the separation reads as clear (keep it above S_p + slow_margin at '

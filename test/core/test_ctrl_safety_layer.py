@@ -3,6 +3,8 @@ escape law acting on eq. (22), and speed and separation monitoring with each sta
 
 from __future__ import annotations
 
+import itertools
+
 from ctrl_sim import DT, Sim, controller
 import numpy as np
 import pytest
@@ -73,8 +75,9 @@ def test_nobody_in_range_is_clear_at_full_speed(robot, profile):
 
 
 def test_a_person_close_to_the_tool_makes_a_protective_stop_then_resume(robot, profile):
-    """Standing 0.15 m from the tool (below S_p): the arm ramps to rest within the
-    acceleration limit and holds; the person leaves: after the hold time it resumes."""
+    """The standard's stop (evade_in_stop false). A hand 0.15 m from the tool (below S_p):
+    the arm ramps to rest within the acceleration limit and holds; the hand leaves: after
+    the hold time the arm resumes and finishes its task."""
     here = {'near': True}
     ctrl0 = controller(robot, profile)
     tool0 = Sim(ctrl0).step().frame.tool_position
@@ -83,7 +86,7 @@ def test_a_person_close_to_the_tool_makes_a_protective_stop_then_resume(robot, p
     def cloud(t):
         return blob(person, seed=int(t * 30)) if here['near'] else np.zeros((0, 3))
 
-    ctrl, sim = _monitored(robot, profile, cloud)
+    ctrl, sim = _monitored(robot, profile, cloud, **{'ssm.evade_in_stop': False})
     # move first, so there is something to stop: a goal 0.1 m away
     ctrl.set_goal(tool0 + np.array([0.0, 0.0, 0.1]), np.eye(3))
     here['near'] = False
@@ -116,6 +119,45 @@ def test_a_person_close_to_the_tool_makes_a_protective_stop_then_resume(robot, p
     assert outs[-1].status in (ControllerStatus.NORMAL, ControllerStatus.AVOIDING)
     sim.run(2.0)
     np.testing.assert_allclose(tool_of(sim), tool0 + np.array([0.0, 0.0, 0.1]), atol=2e-3)
+
+
+def test_in_an_evasive_stop_the_arm_gives_way_and_never_moves_toward_the_hand(robot, profile):
+    """evade_in_stop (the default): the task stops, the avoidance goes on. A hand that
+    comes to 0.1 m from the tool: the tool yields to eq. (21), the separation grows, no
+    monitored point moves toward the hand faster than evade_toward_speed (plus what the
+    acceleration limit needs to brake the task motion), and the command stays within the
+    acceleration limit. When the hand leaves the arm resumes and goes back to its goal."""
+    ctrl0 = controller(robot, profile)
+    tool0 = Sim(ctrl0).step().frame.tool_position
+    state = {'hand': None}
+
+    def cloud(t):
+        return np.zeros((0, 3)) if state['hand'] is None else blob(state['hand'], seed=int(t * 30))
+
+    ctrl, sim = _monitored(robot, profile, cloud)
+    sim.run(0.2)
+    state['hand'] = tool0 + np.array([0.0, -0.16, 0.0])
+    outs = sim.run(1.5)
+    stops = [o for o in outs if o.status is ControllerStatus.PROTECTIVE_STOP]
+    assert len(stops) > 0.8 * len(outs)
+    assert all('evading' in o.reason for o in stops)
+    seps = [o.ssm.separation for o in stops]
+    assert seps[-1] > seps[0] + 0.05  # the tool gave way
+    tool_now = tool_of(sim)
+    assert tool_now[1] > tool0[1] + 0.05  # away from the hand (which is at -y)
+    accel = ctrl.limits.max_acceleration * DT
+    every = sim.outputs
+    for before, after in itertools.pairwise(every):
+        assert np.all(np.abs(after.u - before.u) <= accel + 1e-12)
+    # Once the task motion has braked. The cap acts on the wanted command; the acceleration
+    # limit and the null-space blend change it a little, and this check uses the newest
+    # cycle's nearest points: a 50 % allowance.
+    for o in stops[100:]:
+        assert ctrl._toward_speed(o.frame, o.u) <= 1.5 * ctrl.cfg.ssm.evade_toward_speed
+    state['hand'] = None
+    outs = sim.run(5.0)
+    assert outs[-1].ssm.state is SsmState.CLEAR
+    np.testing.assert_allclose(tool_of(sim), tool0, atol=2e-3)
 
 
 def _surface_gap(ctrl, frame, point):

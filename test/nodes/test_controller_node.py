@@ -214,11 +214,12 @@ def _hand(centre, n=300, radius=0.05, seed=0):
 
 
 def test_speed_and_separation_monitoring_states_over_dds(ros):
-    """With controller.ssm on: nobody near -> NORMAL; a hand 0.15 m from the tool ->
-    PROTECTIVE_STOP with a zero command and the monitor's diagnostics; the hand withdraws to
+    """With controller.ssm on (the standard's stop: evade_in_stop false): nobody near ->
+    NORMAL; a hand 0.15 m from the tool -> PROTECTIVE_STOP with a zero command and the
+    monitor's diagnostics; the hand withdraws to
     ~0.5 m and holds still -> the arm resumes (SPEED_REDUCED while ramping / slowed);
     the hand leaves -> NORMAL."""
-    profile = ros.profile({'controller': {'ssm': {'enabled': True},
+    profile = ros.profile({'controller': {'ssm': {'enabled': True, 'evade_in_stop': False},
                                           'escape': {'enabled': True},
                                           'diagnostics_rate_hz': 5.0}})
     status = ros.subscribe(Int8, 'controller/status')
@@ -228,7 +229,7 @@ def test_speed_and_separation_monitoring_states_over_dds(ros):
     ctrl_proc = ros.start('controller', params_file=profile)
     feed = CloudFeed(ros)
     status.wait(code_is(S.NORMAL), timeout=30.0, what='NORMAL, nobody near')
-    feed.points = _hand(P0 + [0.15, 0.0, 0.0])
+    feed.points = _hand(P0 + np.array([0.15, 0.0, 0.0]))
     status.wait(code_is(S.PROTECTIVE_STOP), timeout=10.0, what='PROTECTIVE_STOP')
     commands.clear()
     commands.wait(lambda m: not any(m.data), timeout=10.0, what='zero command when stopped')
@@ -244,7 +245,7 @@ def test_speed_and_separation_monitoring_states_over_dds(ros):
     values = ssm_values(d)
     assert float(values['separation_m']) <= float(values['protective_distance_m'])
     assert int(values['protective_stops']) >= 1
-    feed.points = _hand(P0 + [0.7, 0.0, 0.0])
+    feed.points = _hand(P0 + np.array([0.7, 0.0, 0.0]))
     status.clear()
     status.wait(code_is(S.SPEED_REDUCED, S.NORMAL, S.AVOIDING), timeout=15.0,
                 what='resuming after the stop')
