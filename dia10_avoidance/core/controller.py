@@ -386,14 +386,9 @@ class ReactiveController:
                              pinv.damping, speed, limited, offset, monitor, escaped)
 
     def _solve(self, frame: ControlFrame, theta_c: np.ndarray, v_c: np.ndarray,
-               links: LinkRepulsion | None, speed: float, flags: StatusFlags,
-               toward_limit: float | None = None):
+               links: LinkRepulsion | None, speed: float, flags: StatusFlags):
         """Steps 7-8: u_task = J_w^+ v_c (eq. 7-9, damped), u_null = alpha J_w^# W^-1 sigma
-        (eq. 14-17), then the limits; the result becomes the previous command.
-
-        ``toward_limit`` (m/s): scale u_task + u_null down so that no monitored robot point
-        moves toward its nearest obstacle point faster than this (the evasive stop).
-        """
+        (eq. 14-17), then the limits; the result becomes the previous command."""
         cfg = self.cfg
         w = joint_weights(theta_c, self.limits.lower, self.limits.upper,
                           cfg.limits.weight_max)
@@ -406,21 +401,23 @@ class ReactiveController:
             u_null = cfg.alpha * pinv.null_motion(links.sigma)
         else:
             u_null = np.zeros(self.n)
-        if toward_limit is not None:
-            fastest = self._toward_speed(frame, u_task + u_null)
-            if fastest > toward_limit:
-                scale = toward_limit / fastest
-                u_task, u_null = scale * u_task, scale * u_null
+        limited, flags = self._limit(u_task, u_null, theta_c, speed, flags,
+                                     pinv.project(self._null_prev) if self._null_prev.any()
+                                     else None)
+        return limited, pinv, u_task, u_null, flags
+
+    def _limit(self, u_task: np.ndarray, u_null: np.ndarray, theta_c: np.ndarray,
+               speed: float, flags: StatusFlags, null_projected: np.ndarray | None = None):
+        """Step 8 (motion_limits.py); the result becomes the previous command."""
         limited = limit_command(u_task, u_null, self._task_prev, self._null_prev, theta_c,
-                                self.period, self.limits, speed,
-                                pinv.project(self._null_prev) if self._null_prev.any() else None)
+                                self.period, self.limits, speed, null_projected)
         up, down = self.limits.room(theta_c)
         margin = self.limits.margin
         if (np.any(up <= margin) or np.any(down <= margin) or limited.clamped.any()
                 or limited.position_bound.any()):
             flags |= StatusFlags.JOINT_LIMIT
         self._set_previous(limited.u, limited.task, limited.null)
-        return limited, pinv, u_task, u_null, flags
+        return limited, flags
 
     # beyond the paper: escape and speed and separation monitoring --------------------------
     def _escape(self, f_r: np.ndarray | None, obstacles: ObstacleSet | None,
@@ -477,12 +474,49 @@ class ReactiveController:
         v_p = np.zeros(3) if f_r is None else clamp_norm(f_r, cfg.limits.max_tool_speed)[0]
         v_o, _ = clamp_norm(cfg.ko * e_o, cfg.limits.max_tool_angular_speed)
         v_c = np.concatenate([v_p, v_o])
-        limited, pinv, u_task, u_null, flags = self._solve(
-            frame, theta_c, v_c, links, 1.0, flags, cfg.ssm.evade_toward_speed)
+        u = self._evasion(frame, theta_c, v_c, links)
+        fastest = self._toward_speed(frame, u)
+        if fastest > cfg.ssm.evade_toward_speed:
+            u = u * (cfg.ssm.evade_toward_speed / fastest)
+        limited, flags = self._limit(u, np.zeros(self.n), theta_c, 1.0, flags)
         return ControlOutput(t, limited.u.copy(), status_of(flags), flags,
-                             reason + ' (evading)', frame, None, _nan3(), e_o, v_c, u_task,
-                             u_null, links, ee, pinv.sigma_min, pinv.damping, 0.0, limited,
-                             None, monitor, escaped)
+                             reason + ' (evading)', frame, None, _nan3(), e_o, v_c, u, None,
+                             links, ee, speed_scale=0.0, limited=limited, ssm=monitor,
+                             escape=escaped)
+
+    def _evasion(self, frame: ControlFrame, theta_c: np.ndarray, v_c: np.ndarray,
+                 links: LinkRepulsion | None) -> np.ndarray:
+        """The evasive stop's joint velocity. With no task to keep, every point the fields
+        reach is pushed away directly instead of through the null space: the rows
+
+            J_p u = f_r (the tool, eq. 21),   w_o J_o u = w_o K_o e_o,
+            grad eta_i . u = v_max / (1 + exp((eta_i (2 / eta_lim) - 1) b))   (eq. 19's
+            profile for each active link pair, grad eta_i = J_c^T n_i, n_i away from the
+            obstacle point)
+
+        are solved by weighted damped least squares, u = W^-1 A^T (A W^-1 A^T + l^2 I)^-1 b
+        (W of eq. 8-9, l = singularity.damping), so the joints near their limits move
+        least. w_o = 0.3: the orientation gives before a link does.
+        """
+        cfg = self.cfg
+        rows = [frame.jacobian[:3], 0.3 * frame.jacobian[3:]]
+        rhs = [v_c[:3], 0.3 * v_c[3:]]
+        if links is not None and links.active:
+            away = frame.centres[links.spheres] - links.points
+            norm = np.linalg.norm(away, axis=1)
+            ok = norm > 1e-9
+            if ok.any():
+                normals = away[ok] / norm[ok, None]
+                rows.append(frame.distance_gradients(links.spheres[ok], normals))
+                x = (np.maximum(links.eta[ok], 0.0) * (2.0 / cfg.link_eta_lim) - 1.0) * cfg.ee_b
+                rhs.append(cfg.ee_v_max / (1.0 + np.exp(np.minimum(x, 50.0))))
+        a = np.vstack(rows)
+        b = np.concatenate(rhs)
+        w_inv = 1.0 / joint_weights(theta_c, self.limits.lower, self.limits.upper,
+                                    cfg.limits.weight_max)
+        aw = a * w_inv[None, :]
+        gram = aw @ a.T + cfg.singularity.damping ** 2 * np.eye(a.shape[0])
+        return aw.T @ np.linalg.solve(gram, b)
 
     def _toward_speed(self, frame: ControlFrame, u: np.ndarray) -> float:
         """Largest speed (m/s) of a monitored robot point toward its nearest obstacle point
