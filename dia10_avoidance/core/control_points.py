@@ -77,7 +77,15 @@ class ControlPoints:
         self.link_groups = np.full((len(groups), width), -1, dtype=int)
         for i, g in enumerate(groups):
             self.link_groups[i, :len(g)] = g
+        # The same, padded with the group's first sphere instead of -1: a minimum over a
+        # row is unchanged and needs no padding row (link_repulsion.py).
+        self.link_groups_filled = np.where(self.link_groups < 0, self.link_groups[:, :1],
+                                           self.link_groups)
         self.link_names = tuple(s.link for s in shapes)
+        # Per cycle only the placements of the joints that carry spheres are read.
+        self._joints, self._joint_of = np.unique(self.layout.joints, return_inverse=True)
+        self._joint_list = [int(j) for j in self._joints]
+        self._local = np.ascontiguousarray(self.layout.local, dtype=float)
 
     def __len__(self) -> int:
         return len(self.layout)
@@ -91,10 +99,10 @@ class ControlPoints:
         tool = data.oMf[robot.tool_frame_id]
         jac = pin.getFrameJacobian(model, data, robot.tool_frame_id, _LWA)[:, robot.ctrl_v]
         world = data.J[:, robot.ctrl_v]
-        # One 4 x 4 per joint in one pass (far cheaper than .rotation and .translation).
-        placements = np.array([m.homogeneous for m in data.oMi.tolist()])[self.layout.joints]
-        centres = (np.einsum('kij,kj->ki', placements[:, :3, :3], self.layout.local)
-                   + placements[:, :3, 3])
+        # One 4 x 4 per sphere-carrying joint (far cheaper than .rotation and .translation).
+        placements = data.oMi.tolist()
+        h = np.array([placements[j].homogeneous for j in self._joint_list])[self._joint_of]
+        centres = np.einsum('kij,kj->ki', h[:, :3, :3], self._local) + h[:, :3, 3]
         tool_h = tool.homogeneous
-        return ControlFrame(q, tool_h[:3, 3].copy(), tool_h[:3, :3].copy(), jac, centres,
-                            world, self._mask)
+        return ControlFrame(q, tool_h[:3, 3], tool_h[:3, :3], jac, centres, world,
+                            self._mask)

@@ -36,7 +36,7 @@ from .control_points import ControlFrame, ControlPoints
 from .controller_config import ControllerConfig
 from .controller_status import ControllerStatus, StatusFlags, status_of
 from .ee_repulsion import EndEffectorRepulsion, ee_repulsion
-from .joint_weights import joint_weights
+from .joint_weights import JointWeights
 from .kinematics import RobotModel, quaternion_to_matrix
 from .link_repulsion import LinkRepulsion, link_repulsion
 from .motion_limits import LimitedCommand, MotionLimits, limit_command, ramp_to_zero
@@ -105,6 +105,7 @@ class ReactiveController:
         self.limits = MotionLimits(lower.copy(), upper.copy(),
                                    cfg.limits.velocity_scale * robot.theta_velocity_limits,
                                    acc, cfg.limits.position_margin)
+        self._weights = JointWeights(lower, upper, cfg.limits.weight_max)  # eq. (8-9)
         ref = cfg.reference
         self.reference = ReferenceGenerator(PathLimits(
             ref.speed, ref.acceleration, ref.angular_speed, ref.angular_acceleration))
@@ -310,8 +311,7 @@ class ReactiveController:
         v_c = np.concatenate([v_p, v_o])
 
         # 7. weighted, damped pseudo-inverse and the null-space term
-        w = joint_weights(theta_c, self.limits.lower, self.limits.upper,
-                          cfg.limits.weight_max)
+        w = self._weights(theta_c)
         pinv = weighted_pseudo_inverse(frame.jacobian, w, cfg.singularity.threshold,
                                        cfg.singularity.damping)
         if pinv.damped:
@@ -328,7 +328,7 @@ class ReactiveController:
                                 pinv.project(self._null_prev) if self._null_prev.any() else None)
         up, down = self.limits.room(theta_c)
         margin = self.limits.margin
-        if (np.any(up <= margin) or np.any(down <= margin) or limited.clamped.any()
+        if ((np.minimum(up, down) <= margin).any() or limited.clamped.any()
                 or limited.position_bound.any()):
             flags |= StatusFlags.JOINT_LIMIT
         self._set_previous(limited.u, limited.task, limited.null)

@@ -22,6 +22,7 @@ K_p = 70 1/s and v_max = 0.35 m/s.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -66,13 +67,15 @@ def ee_repulsion(tool: np.ndarray, dist: np.ndarray, near: np.ndarray, v_max: fl
     pts = near[hit]
     eta = np.asarray(tool, dtype=float) - pts
     ok = d > 1e-9
-    mags = repulsion_magnitude(d, v_max, rho, b)
+    x = np.minimum((2.0 / rho * b) * d - b, 700.0)
+    mags = v_max / (1.0 + np.exp(x))  # eq. (19)
     units = eta / np.where(ok, d, 1.0)[:, None]
     f_t = (mags * ok) @ units
-    norm = float(np.linalg.norm(f_t))
+    norm = math.sqrt(float(np.dot(f_t, f_t)))
     d_min = float(d.min())
     if norm < 1e-12:
         f_r = np.zeros(3)
-    else:
-        f_r = float(repulsion_magnitude(d_min, v_max, rho, b)) * f_t / norm
+    else:  # eq. (19) at the nearest obstacle, scalar
+        f_r = (v_max / (1.0 + math.exp(min((2.0 * d_min / rho - 1.0) * b, 700.0)))
+               / norm) * f_t
     return EndEffectorRepulsion(f_r, f_t, d_min, pts)

@@ -51,13 +51,42 @@ def limit_gradient(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> n
     return np.where(finite, grad, 0.0)
 
 
+class JointWeights:
+    """Eq. (8) for fixed limits: W_ii = 1 + |dH/dtheta_i| (eq. 9), capped at ``weight_max``
+    and equal to it at or beyond a limit; 1 for joints without finite limits.
+
+    Eq. (9) is evaluated as (span^2 |d^- - d^+|) / (4 (d^+ d^-)^2), d^+ = theta_max - theta,
+    d^- = theta - theta_min, with the denominator floored at 1e-200 (only reached at less
+    than 1e-100 rad from a limit, where the cap applies anyway): no division by zero and no
+    warnings to suppress, in a handful of array operations (this runs every cycle).
+    """
+
+    _FLOOR = 1e-200
+
+    def __init__(self, lower: np.ndarray, upper: np.ndarray, weight_max: float = 1e4) -> None:
+        lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        finite = np.isfinite(lower) & np.isfinite(upper)
+        self._free = np.flatnonzero(~finite)  # weigh 1
+        self.lower = np.where(finite, lower, -1.0)
+        self.upper = np.where(finite, upper, 1.0)
+        self._span2 = (self.upper - self.lower) ** 2
+        self.weight_max = float(weight_max)
+
+    def __call__(self, theta: np.ndarray) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        up = self.upper - theta
+        down = theta - self.lower
+        prod = up * down
+        grad = self._span2 * np.abs(down - up) / np.maximum(4.0 * prod * prod, self._FLOOR)
+        inside = np.minimum(up, down) > 0.0  # False at or beyond a limit, or NaN
+        w = np.where(inside, np.minimum(1.0 + grad, self.weight_max), self.weight_max)
+        if self._free.size:
+            w[self._free] = 1.0
+        return w
+
+
 def joint_weights(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                   weight_max: float = 1e4) -> np.ndarray:
     """Diagonal of W (eq. 8): 1 + |dH/dtheta_i|, capped at ``weight_max`` and equal to it at
-    or beyond a limit."""
-    theta, lower, upper = (np.asarray(a, dtype=float) for a in (theta, lower, upper))
-    with np.errstate(invalid='ignore'):
-        w = 1.0 + np.abs(limit_gradient(theta, lower, upper))
-    outside = ((theta <= lower) | (theta >= upper)) & np.isfinite(lower) & np.isfinite(upper)
-    w = np.where(outside | ~np.isfinite(w), weight_max, w)
-    return np.minimum(w, weight_max)
+    or beyond a limit (:class:`JointWeights` for limits known in advance)."""
+    return JointWeights(lower, upper, weight_max)(theta)

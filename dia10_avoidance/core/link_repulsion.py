@@ -40,8 +40,11 @@ def link_potential_slope(eta: np.ndarray, gain: float, eta_lim: float,
                          min_distance: float = 0.0) -> np.ndarray:
     """dU/deta = -k_LO / eta^2 (1/eta - 1/eta_lim) of eq. (17) (<= 0), eta floored."""
     eta = np.maximum(np.asarray(eta, dtype=float), min_distance)
-    with np.errstate(divide='ignore'):
-        slope = -gain / eta**2 * (1.0 / eta - 1.0 / eta_lim)
+    if min_distance > 0.0:  # no division by zero (and no costly errstate)
+        slope = -gain / (eta * eta) * (1.0 / eta - 1.0 / eta_lim)
+    else:
+        with np.errstate(divide='ignore', invalid='ignore'):
+            slope = -gain / (eta * eta) * (1.0 / eta - 1.0 / eta_lim)
     return np.where(eta <= eta_lim, slope, 0.0)
 
 
@@ -76,17 +79,14 @@ def link_repulsion(points: ControlPoints, frame: ControlFrame, dist: np.ndarray,
     centres. For each link and obstacle the link's sphere with the smallest eta' acts.
     """
     n = frame.jacobian.shape[1]
-    groups = points.link_groups  # (L, S), -1 padded
+    groups = points.link_groups_filled  # (L, S), padded with a sphere of the same link
     n_links = groups.shape[0]
     if dist.shape[1] == 0:
         return _none(n, n_links)
     eta = dist - points.radii[:, None]  # (m, K), inf where out of range
-    padded = np.vstack([eta, np.full((1, eta.shape[1]), np.inf)])
-    per_link = padded[groups]  # (L, S, K)
+    per_link = eta[groups]  # (L, S, K)
     best = per_link.argmin(axis=1)  # (L, K)
-    rows = np.arange(n_links)[:, None]
-    cols = np.arange(eta.shape[1])[None, :]
-    link_eta = per_link[rows, best, cols]  # (L, K)
+    link_eta = per_link.min(axis=1)  # (L, K)
     clearance = link_eta.min(axis=1)
     li, ki = np.nonzero(link_eta <= eta_lim)
     if li.size == 0:
@@ -94,14 +94,14 @@ def link_repulsion(points: ControlPoints, frame: ControlFrame, dist: np.ndarray,
     sph = groups[li, best[li, ki]]
     obst = near[sph, ki]
     diff = frame.centres[sph] - obst
-    norm = np.sqrt((diff * diff).sum(axis=1))
+    norm = np.sqrt(np.einsum('ai,ai->a', diff, diff))
     ok = norm > 1e-9
     e = link_eta[li, ki]
     normals = diff / np.where(ok, norm, 1.0)[:, None]
     slope = link_potential_slope(e, gain, eta_lim, min_distance) * ok
     grads = frame.distance_gradients(sph, normals)
     sigma = slope @ grads
-    return LinkRepulsion(sigma, clearance, np.column_stack([li, ki]), sph, obst, e,
+    return LinkRepulsion(sigma, clearance, np.stack((li, ki), axis=1), sph, obst, e,
                          (gain, eta_lim, min_distance))
 
 

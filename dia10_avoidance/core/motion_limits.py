@@ -45,20 +45,39 @@ class MotionLimits:
     def velocity_box(self, theta: np.ndarray, dt: float,
                      speed_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """Step 1: the allowed velocities [lo, hi] (both hold 0) at ``theta``."""
-        up = np.maximum(self.upper - self.margin - theta, 0.0)
-        down = np.maximum(theta - self.lower - self.margin, 0.0)
-        vmax = speed_scale * self.max_velocity
-        hi = np.minimum(np.minimum(vmax, up / dt), np.sqrt(2.0 * self.max_acceleration * up))
-        lo = np.minimum(np.minimum(vmax, down / dt),
-                        np.sqrt(2.0 * self.max_acceleration * down))
-        return -lo, hi
+        soft, two_a = self._soft
+        # Row 0: the room up to the soft upper limit, row 1: down to the soft lower one.
+        room = np.maximum(soft - _SIGNS * theta, 0.0)
+        box = np.minimum(np.minimum(speed_scale * self.max_velocity, room / dt),
+                         np.sqrt(two_a * room))
+        return -box[1], box[0]
+
+    @property
+    def _soft(self) -> tuple[np.ndarray, np.ndarray]:
+        """[theta_max - margin; -(theta_min + margin)] (2 x n) and 2 a (cached)."""
+        cached = self.__dict__.get('_soft_cache')
+        if cached is None:
+            cached = (np.array([self.upper - self.margin, -(self.lower + self.margin)]),
+                      2.0 * np.asarray(self.max_acceleration, dtype=float))
+            object.__setattr__(self, '_soft_cache', cached)
+        return cached
+
+
+_SIGNS = np.array([[1.0], [-1.0]])
 
 
 def largest_step(base: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
     """The largest s in [0, 1] with lo <= base + s step <= hi (``base`` inside the box)."""
-    room = np.where(step > 0.0, hi - base, lo - base)  # signed room along the step
-    ratio = np.divide(room, step, out=np.full_like(step, np.inf), where=step != 0.0)
-    return max(0.0, min(1.0, float(ratio.min())))
+    # Eight joints: a loop over Python floats costs less than the masked array divisions.
+    s = 1.0
+    for st, up, down in zip(step.tolist(), (hi - base).tolist(), (lo - base).tolist(),
+                            strict=True):
+        if st > 0.0:
+            if st * s > up:
+                s = up / st
+        elif st < 0.0 and st * s < down:
+            s = down / st
+    return max(0.0, s)
 
 
 @dataclass(frozen=True)
@@ -87,7 +106,7 @@ def limit_command(u_task: np.ndarray, u_null: np.ndarray, prev_task: np.ndarray,
     zero = np.zeros_like(u_task)
     s_task = largest_step(zero, u_task, lo, hi)
     base = s_task * u_task
-    s_null = largest_step(base, u_null, lo, hi) if np.any(u_null) else 0.0
+    s_null = largest_step(base, u_null, lo, hi) if u_null.any() else 0.0
     # Step 3 with the task first: it gets the whole acceleration budget, the null-space
     # part what is left of it, so a fast self-motion never bends the tool off its path.
     budget = limits.max_acceleration * dt
@@ -99,7 +118,7 @@ def limit_command(u_task: np.ndarray, u_null: np.ndarray, prev_task: np.ndarray,
         left = np.maximum(left - np.abs(start - prev_null), 0.0)
     null, s_n = _blend(start, s_null * u_null, left)
     u = task + null
-    clamped_u = np.clip(u, lo, hi)
+    clamped_u = np.minimum(np.maximum(u, lo), hi)
     vmax = speed_scale * limits.max_velocity
     wanted = u_task + u_null
     bound = ((hi < vmax) & (wanted > hi)) | ((lo > -vmax) & (wanted < lo))
@@ -111,9 +130,10 @@ def limit_command(u_task: np.ndarray, u_null: np.ndarray, prev_task: np.ndarray,
 def _blend(start: np.ndarray, target: np.ndarray, budget: np.ndarray) -> tuple[np.ndarray, float]:
     """start + s (target - start) with the largest s in [0, 1] keeping |change_i| <= budget_i."""
     delta = target - start
-    size = np.abs(delta)
-    ratio = np.divide(budget, size, out=np.full_like(size, np.inf), where=size > 0.0)
-    s = min(1.0, float(ratio.min()))
+    s = 1.0
+    for size, room in zip(np.abs(delta).tolist(), budget.tolist(), strict=True):
+        if size * s > room:  # size > 0 here (room >= 0)
+            s = room / size
     return (target, 1.0) if s >= 1.0 else (start + s * delta, s)
 
 

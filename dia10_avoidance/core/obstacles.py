@@ -10,44 +10,73 @@ person holds thousands of points of *one* obstacle, so the points are grouped fi
    scipy.sparse.csgraph): points closer than the tolerance are
    always one obstacle, and two obstacles are always more than the tolerance apart;
 3. beyond ``max_obstacles`` the smallest obstacles merge into one, so no point is lost;
-4. each obstacle gets its own scipy cKDTree (one with only a few points is searched
-   directly: a tree query costs more).
+4. all points go into one scipy cKDTree over (x, y, z, k s) with k the obstacle's number and
+   s = ``_LABEL_SPACING`` (1e6 m, far beyond any range of the controller): a query point
+   (x, y, z, k s) finds the nearest point *of obstacle k* at its exact 3-D distance (the
+   fourth coordinates are equal, their difference is exactly 0), and no point of another
+   obstacle is ever within range.
 
 Per cycle :meth:`ObstacleSet.nearest` returns, for every query point and every obstacle, the
 distance to the obstacle's nearest point and that point: an obstacle acts on a control point
-through its nearest point only (its distance eta_k), whatever its number of points. Obstacles
-whose bounding sphere is out of range are skipped without a tree query.
+through its nearest point only (its distance eta_k), whatever its number of points. It is
+one tree query for all (query point, obstacle) pairs (a cKDTree call costs about 25 us
+before it searches anything, on the 2-core machine); pairs whose bound (the obstacle's
+bounding sphere) is out of range are not queried at all.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-_BRUTE_FORCE = 48  # obstacles with at most this many points are searched without the tree
+_LABEL_SPACING = 1e6  # m between the obstacles along the index's fourth coordinate
 
 
 @dataclass(frozen=True)
 class Obstacle:
-    """One obstacle: its points, their KD-tree and a bounding sphere."""
+    """One obstacle: its points and a bounding sphere."""
 
     points: np.ndarray  # (k, 3)
-    tree: cKDTree
     centre: np.ndarray  # (3,)
     radius: float
 
 
+class ObstacleIndex:
+    """One cKDTree over the points of every obstacle (module docstring, step 4)."""
+
+    def __init__(self, obstacles: tuple[Obstacle, ...]) -> None:
+        points = np.vstack([o.points for o in obstacles])
+        labels = np.repeat(np.arange(len(obstacles), dtype=float),
+                           [o.points.shape[0] for o in obstacles])
+        # Unbalanced, non-compact trees build and answer faster for clouds like these.
+        self.tree = cKDTree(np.column_stack([points, labels * _LABEL_SPACING]),
+                            balanced_tree=False, compact_nodes=False)
+        # The tree answers index N for "none in range": that row is NaN.
+        self.padded = np.vstack([points, np.full((1, 3), np.nan)])
+        self.centres = np.array([o.centre for o in obstacles]).reshape(-1, 3)
+        self.radii = np.array([o.radius for o in obstacles])
+        self.labels = np.arange(len(obstacles), dtype=float) * _LABEL_SPACING
+
+
 @dataclass(frozen=True)
 class ObstacleSet:
-    """The obstacles of one cloud and the time it arrived (seconds, the controller's clock)."""
+    """The obstacles of one cloud and the time it arrived (seconds, the controller's clock).
+
+    ``index`` is built from ``obstacles`` when not given (once per cloud, not per cycle).
+    """
 
     obstacles: tuple[Obstacle, ...]
     time: float
     count: int  # number of points
+    index: ObstacleIndex | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.index is None and self.obstacles:
+            object.__setattr__(self, 'index', ObstacleIndex(self.obstacles))
 
     def __len__(self) -> int:
         return len(self.obstacles)
@@ -83,9 +112,7 @@ class ObstacleSet:
             lo, hi = members.min(axis=0), members.max(axis=0)
             centre = 0.5 * (lo + hi)
             radius = float(np.sqrt(((members - centre) ** 2).sum(axis=1).max()))
-            # Unbalanced, non-compact trees build and answer faster for clouds like these.
-            tree = cKDTree(members, balanced_tree=False, compact_nodes=False)
-            obstacles.append(Obstacle(members, tree, centre, radius))
+            obstacles.append(Obstacle(members, centre, radius))
         return cls(tuple(obstacles), float(time), int(pts.shape[0]))
 
     def age(self, t: float) -> float:
@@ -94,40 +121,33 @@ class ObstacleSet:
     def nearest(self, query: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
         """Distances (m x K) and nearest points (m x K x 3) of every obstacle.
 
-        Entries farther than ``max_distance`` are ``inf`` (their point is NaN).
+        Entries farther than ``max_distance`` (m, below 1e5) are ``inf`` (their point is NaN).
         """
         query = np.asarray(query, dtype=float)
         m, k = query.shape[0], len(self.obstacles)
         dist = np.full((m, k), np.inf)
-        near = np.full((m, k, 3), np.nan)
         if k == 0:
-            return dist, near
-        centres, radii = self._bounds
-        diff = query[:, None, :] - centres[None]
-        gap = np.sqrt((diff * diff).sum(axis=2)).min(axis=0) - radii  # bound per obstacle
-        for i in np.flatnonzero(gap <= max_distance):
-            obs = self.obstacles[i]
-            if obs.points.shape[0] <= _BRUTE_FORCE:  # cheaper than a tree query
-                gaps = query[:, None, :] - obs.points[None]
-                sq = (gaps * gaps).sum(axis=2)
-                idx = sq.argmin(axis=1)
-                d = np.sqrt(sq[np.arange(m), idx])
-                d[d > max_distance] = np.inf
-            else:
-                d, idx = obs.tree.query(query, k=1, distance_upper_bound=max_distance)
-            hit = d < np.inf
-            dist[hit, i] = d[hit]
-            near[hit, i] = obs.points[idx[hit]]
+            return dist, np.full((m, k, 3), np.nan)
+        if not max_distance < 0.1 * _LABEL_SPACING:
+            raise ValueError(f'max_distance {max_distance} m is not below '
+                             f'{0.1 * _LABEL_SPACING:g} m')
+        index = self.index
+        diff = query[:, None, :] - index.centres[None]
+        # A lower bound of each pair's distance: to the obstacle's bounding sphere.
+        reach = np.einsum('mki,mki->mk', diff, diff) <= (max_distance + index.radii) ** 2
+        rows, cols = np.nonzero(reach)
+        if rows.size == 0:
+            return dist, np.full((m, k, 3), np.nan)
+        pairs = np.empty((rows.size, 4))
+        pairs[:, :3] = query[rows]
+        pairs[:, 3] = index.labels[cols]
+        d, idx = index.tree.query(pairs, k=1, distance_upper_bound=max_distance)
+        dist[rows, cols] = d
+        if rows.size == m * k:  # every pair queried, in row-major order
+            return dist, index.padded[idx].reshape(m, k, 3)
+        near = np.full((m, k, 3), np.nan)
+        near[rows, cols] = index.padded[idx]
         return dist, near
-
-    @property
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        bounds = self.__dict__.get('_bounds_cache')
-        if bounds is None:
-            bounds = (np.array([o.centre for o in self.obstacles]).reshape(-1, 3),
-                      np.array([o.radius for o in self.obstacles]))
-            object.__setattr__(self, '_bounds_cache', bounds)
-        return bounds
 
 
 # The 13 "forward" neighbours of a voxel: with their opposites, the 26-neighbourhood.

@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgesdd
 
 
 @dataclass(frozen=True)
@@ -51,11 +52,11 @@ class WeightedPseudoInverse:
         """u = J_w^+ v (eq. 7), damped near a singularity (rad/s for v in m/s, rad/s)."""
         s = self.singular_values
         gains = s / (s * s + self.damping) if self.damping > 0.0 else 1.0 / s
-        return self.w_inv_sqrt * (self.v_row @ (gains * (self.u.T @ v)))
+        return self.w_inv_sqrt * np.dot(self.v_row, gains * np.dot(v, self.u))
 
     def project(self, mu: np.ndarray) -> np.ndarray:
         """J_w^# mu = (I - J_w^+ J) mu with the undamped J_w^+ (eq. 14)."""
-        return self.w_inv_sqrt * (self.v_null @ (self.v_null.T @ (mu / self.w_inv_sqrt)))
+        return self.w_inv_sqrt * np.dot(self.v_null, np.dot(mu / self.w_inv_sqrt, self.v_null))
 
     def null_motion(self, sigma: np.ndarray) -> np.ndarray:
         """J_w^# mu with mu = W^-1 sigma (eq. 14-15); multiply by alpha for u_r."""
@@ -72,7 +73,11 @@ def weighted_pseudo_inverse(jacobian: np.ndarray, weights: np.ndarray, threshold
     jacobian = np.asarray(jacobian, dtype=float)
     w_inv_sqrt = 1.0 / np.sqrt(np.asarray(weights, dtype=float))
     scaled = jacobian * w_inv_sqrt
-    u, s, vt = np.linalg.svd(scaled, full_matrices=True)
+    # LAPACK's divide-and-conquer SVD called directly: numpy's wrapper costs more than the
+    # decomposition of a 6 x 8 matrix.
+    u, s, vt, info = dgesdd(scaled, compute_uv=1, full_matrices=1)
+    if info != 0:  # did not converge (never seen): the general routine raises clearly
+        u, s, vt = np.linalg.svd(scaled, full_matrices=True)
     m = s.shape[0]
     u = u[:, :m]
     s_min = float(s[-1]) if m else 0.0
