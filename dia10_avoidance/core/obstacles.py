@@ -26,6 +26,7 @@ bounding sphere) is out of range are not queried at all.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,13 +49,17 @@ class Obstacle:
 class ObstacleIndex:
     """One cKDTree over the points of every obstacle (module docstring, step 4)."""
 
-    def __init__(self, obstacles: tuple[Obstacle, ...]) -> None:
+    def __init__(self, obstacles: tuple[Obstacle, ...],
+                 pause: Callable[[], object] | None = None) -> None:
+        pause = pause or _no_pause
         points = np.vstack([o.points for o in obstacles])
         labels = np.repeat(np.arange(len(obstacles), dtype=float),
                            [o.points.shape[0] for o in obstacles])
+        pause()
         # Unbalanced, non-compact trees build and answer faster for clouds like these.
         self.tree = cKDTree(np.column_stack([points, labels * _LABEL_SPACING]),
-                            balanced_tree=False, compact_nodes=False)
+                            balanced_tree=False, compact_nodes=False)  # releases the GIL
+        pause()
         # The tree answers index N for "none in range": that row is NaN.
         self.padded = np.vstack([points, np.full((1, 3), np.nan)])
         self.centres = np.array([o.centre for o in obstacles]).reshape(-1, 3)
@@ -88,13 +93,21 @@ class ObstacleSet:
 
     @classmethod
     def build(cls, points: np.ndarray, time: float, cluster_tolerance: float = 0.1,
-              max_obstacles: int = 16) -> ObstacleSet:
-        """Group and index ``points`` (k x 3, m, base frame); non-finite rows are dropped."""
+              max_obstacles: int = 16,
+              pause: Callable[[], object] | None = None) -> ObstacleSet:
+        """Group and index ``points`` (k x 3, m, base frame); non-finite rows are dropped.
+
+        ``pause``, when given, is called between the steps (each well under a millisecond
+        at 20k points): a node's real-time loop can run there (nodes/_realtime.py).
+        """
+        pause = pause or _no_pause
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         pts = pts[np.isfinite(pts).all(axis=1)]
         if pts.shape[0] == 0:
             return cls.empty(time)
-        labels = cluster_labels(pts, cluster_tolerance)
+        pause()
+        labels = cluster_labels(pts, cluster_tolerance, pause)
+        pause()
         count = int(labels.max()) + 1
         sizes = np.bincount(labels, minlength=count)
         order = np.argsort(-sizes, kind='stable')
@@ -107,13 +120,16 @@ class ObstacleSet:
         obstacles = []
         sort = np.argsort(labels, kind='stable')
         bounds = np.searchsorted(labels[sort], np.arange(count + 1))
+        pause()
         for k in order:
             members = pts[sort[bounds[k]:bounds[k + 1]]]
             lo, hi = members.min(axis=0), members.max(axis=0)
             centre = 0.5 * (lo + hi)
             radius = float(np.sqrt(((members - centre) ** 2).sum(axis=1).max()))
             obstacles.append(Obstacle(members, centre, radius))
-        return cls(tuple(obstacles), float(time), int(pts.shape[0]))
+            pause()
+        obstacles = tuple(obstacles)
+        return cls(obstacles, float(time), int(pts.shape[0]), ObstacleIndex(obstacles, pause))
 
     def age(self, t: float) -> float:
         return float(t) - self.time
@@ -155,13 +171,23 @@ _FORWARD = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in 
                      if (i, j, k) > (0, 0, 0)], dtype=np.int64)
 
 
-def cluster_labels(points: np.ndarray, tolerance: float) -> np.ndarray:
-    """Obstacle label (0..K-1) of every point: connected touching voxels (see module doc)."""
+def _no_pause() -> None:
+    return None
+
+
+def cluster_labels(points: np.ndarray, tolerance: float,
+                   pause: Callable[[], object] | None = None) -> np.ndarray:
+    """Obstacle label (0..K-1) of every point: connected touching voxels (see module doc).
+
+    ``pause`` as in :meth:`ObstacleSet.build`."""
+    pause = pause or _no_pause
     cells = np.floor(points / tolerance).astype(np.int64)
     cells -= cells.min(axis=0) - 1  # every neighbour index >= 0
     dims = cells.max(axis=0) + 2
     keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    pause()
     voxels, inverse = np.unique(keys, return_inverse=True)
+    pause()
     n = voxels.shape[0]
     if n == 1:
         return np.zeros(points.shape[0], dtype=int)
@@ -173,5 +199,6 @@ def cluster_labels(points: np.ndarray, tolerance: float) -> np.ndarray:
     hit = voxels[at] == wanted
     src = np.tile(np.arange(n), len(offsets))[hit]
     graph = coo_matrix((np.ones(src.shape[0]), (src, at[hit])), shape=(n, n))
+    pause()
     _, voxel_label = connected_components(graph, directed=False)
     return voxel_label[inverse.reshape(-1)]

@@ -4,11 +4,19 @@ The loop sleeps until ``start + k * period`` (never ``period`` after the previou
 so jitter does not accumulate; a cycle that starts more than one period late is counted as
 an overrun and the schedule skips ahead instead of bursting. Optional SCHED_FIFO: when the
 system refuses it, :attr:`PeriodicThread.realtime_error` says why and the loop runs on.
+
+:func:`enter_realtime` puts the *calling* thread under SCHED_FIFO; a node uses it for the
+thread that runs its ROS callbacks too (one priority below the loop). Python threads share
+one interpreter lock: a callback thread preempted by another process while it holds the lock
+stalls a real-time loop that waits for it (priority inversion), however high the loop's own
+priority. Even unpreempted, two threads that both want the lock take turns every switch
+interval, so a cycle that overlaps a long callback runs at half speed:
+:meth:`PeriodicThread.yield_to_cycle`, called by the other thread between the pieces of its
+long work, lets a cycle that is running or due run alone.
 """
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable
 import os
 import threading
@@ -18,12 +26,21 @@ import numpy as np
 
 
 class LoopStats:
-    """Period and compute-time samples of the last ``window`` cycles (milliseconds)."""
+    """Period and compute-time samples of the last ``window`` cycles (milliseconds).
+
+    Ring buffers preallocated as numpy arrays: a cycle writes three floats, and a reader
+    (diagnostics, in the other thread) copies arrays instead of converting thousands of
+    Python floats while it holds the interpreter lock the loop waits for.
+    """
 
     def __init__(self, window: int = 5000) -> None:
-        self.periods: deque[float] = deque(maxlen=window)
-        self.compute: deque[float] = deque(maxlen=window)
-        self.lateness: deque[float] = deque(maxlen=window)
+        self.window = int(window)
+        if self.window < 1:
+            raise ValueError(f'window must be at least 1, not {window}')
+        self._periods = np.zeros(self.window)
+        self._compute = np.zeros(self.window)
+        self._lateness = np.zeros(self.window)
+        self._period_count = 0
         self.cycles = 0
         self.overruns = 0
         self._lock = threading.Lock()
@@ -31,33 +48,56 @@ class LoopStats:
     def add(self, period_ms: float | None, compute_ms: float, late_ms: float,
             overrun: bool) -> None:
         with self._lock:
+            i = self.cycles % self.window
+            self._compute[i] = compute_ms
+            self._lateness[i] = late_ms
             self.cycles += 1
-            self.overruns += int(overrun)
+            if overrun:
+                self.overruns += 1
             if period_ms is not None:
-                self.periods.append(period_ms)
-            self.compute.append(compute_ms)
-            self.lateness.append(late_ms)
+                self._periods[self._period_count % self.window] = period_ms
+                self._period_count += 1
 
-    def samples(self) -> tuple[list[float], list[float], list[float]]:
-        """Copies of the period, compute and lateness samples (ms), taken under the lock."""
+    def _last(self, buf: np.ndarray, count: int) -> np.ndarray:
+        if count <= self.window:
+            return buf[:count].copy()
+        i = count % self.window  # the oldest sample
+        return np.concatenate((buf[i:], buf[:i]))
+
+    def samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of the period, compute and lateness samples (ms), oldest first."""
         with self._lock:
-            return list(self.periods), list(self.compute), list(self.lateness)
+            return (self._last(self._periods, self._period_count),
+                    self._last(self._compute, self.cycles),
+                    self._last(self._lateness, self.cycles))
 
     def summary(self) -> dict[str, float]:
-        with self._lock:
-            periods = np.array(self.periods) if self.periods else np.zeros(1)
-            compute = np.array(self.compute) if self.compute else np.zeros(1)
-            cycles, overruns = self.cycles, self.overruns
+        periods, compute, _ = self.samples()
+        cycles, overruns = self.cycles, self.overruns
+        periods = periods if periods.size else np.zeros(1)
+        compute = compute if compute.size else np.zeros(1)
+        p_period = np.percentile(periods, [50, 99])
+        p_compute = np.percentile(compute, [50, 99])
         return {
             'cycles': float(cycles),
             'overruns': float(overruns),
-            'period_p50_ms': float(np.percentile(periods, 50)),
-            'period_p99_ms': float(np.percentile(periods, 99)),
+            'period_p50_ms': float(p_period[0]),
+            'period_p99_ms': float(p_period[1]),
             'period_max_ms': float(periods.max()),
-            'compute_p50_ms': float(np.percentile(compute, 50)),
-            'compute_p99_ms': float(np.percentile(compute, 99)),
+            'compute_p50_ms': float(p_compute[0]),
+            'compute_p99_ms': float(p_compute[1]),
             'compute_max_ms': float(compute.max()),
         }
+
+
+def enter_realtime(priority: int) -> str | None:
+    """SCHED_FIFO at ``priority`` (1-99) for the calling thread; None when granted, else why
+    it was refused (the thread keeps its scheduling)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except (OSError, AttributeError, ValueError) as exc:
+        return f'SCHED_FIFO priority {priority} refused: {exc}'
+    return None
 
 
 class PeriodicThread:
@@ -82,6 +122,9 @@ class PeriodicThread:
         self.realtime_active = False
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self.next_deadline = float('inf')  # monotonic s of the next wake-up
+        self.in_cycle = False
+        self._cycle_done = threading.Event()
 
     def start(self) -> None:
         self._thread.start()
@@ -95,14 +138,27 @@ class PeriodicThread:
     def running(self) -> bool:
         return self._thread.is_alive()
 
+    def yield_to_cycle(self, budget: float = 0.0008, timeout: float | None = None) -> bool:
+        """For *other* threads, between the pieces of a long job: when a cycle is running or
+        due within ``budget`` seconds (the length of the next piece), wait for it to finish
+        (the interpreter lock released meanwhile, so the cycle runs alone). Returns whether
+        it waited; never waits more than ``timeout`` (default two periods).
+        """
+        if threading.current_thread() is self._thread or not self._thread.is_alive():
+            return False
+        if not self.in_cycle and self.next_deadline - time.monotonic() > budget:
+            return False
+        self._cycle_done.clear()
+        if not self.in_cycle and self.next_deadline - time.monotonic() > budget:
+            return False  # the cycle ended between the checks
+        self._cycle_done.wait(2.0 * self.period if timeout is None else timeout)
+        return True
+
     def _enter_realtime(self) -> None:
         if self.realtime_priority <= 0:
             return
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
-            self.realtime_active = True
-        except (OSError, AttributeError) as exc:
-            self.realtime_error = f'SCHED_FIFO priority {self.realtime_priority} refused: {exc}'
+        self.realtime_error = enter_realtime(self.realtime_priority)
+        self.realtime_active = self.realtime_error is None
 
     def _run(self) -> None:
         self._enter_realtime()
@@ -112,6 +168,7 @@ class PeriodicThread:
         previous = None
         while not self._stop.is_set():
             deadline = start + k * period
+            self.next_deadline = deadline
             now = time.monotonic()
             if deadline > now:
                 # Sleep most of the way, then spin for the last ``spin`` seconds.
@@ -120,6 +177,7 @@ class PeriodicThread:
                 while time.monotonic() < deadline:
                     pass
             wake = time.monotonic()
+            self.in_cycle = True
             late = wake - deadline
             overrun = late > period
             t0 = time.perf_counter()
@@ -138,3 +196,6 @@ class PeriodicThread:
             k += 1
             if overrun:  # skip the missed deadlines rather than running them back to back
                 k = int((time.monotonic() - start) / period) + 1
+            self.next_deadline = start + k * period
+            self.in_cycle = False
+            self._cycle_done.set()

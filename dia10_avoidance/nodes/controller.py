@@ -24,6 +24,7 @@ and counted.
 
 from __future__ import annotations
 
+import array
 from collections import deque
 import contextlib
 import gc
@@ -52,12 +53,16 @@ from ..core.loop_timing import loop_timing
 from ..core.obstacles import ObstacleSet
 from ._messages import JointPicker, MessageError, cloud_to_xyz, take_newest
 from ._params import declare_config
-from ._realtime import LoopStats, PeriodicThread
+from ._realtime import LoopStats, PeriodicThread, enter_realtime
 from ._runner import run
 
 # Python threads share one interpreter lock; a callback holding it delays the control
 # thread by up to the switch interval (5 ms by default). 0.2 ms keeps that below a period.
 _SWITCH_INTERVAL = 0.0002
+# The callbacks' long work (cloud indexing, diagnostics, markers) runs in pieces of at most
+# about this much interpreter time, each started only if the loop's next cycle is further
+# away (PeriodicThread.yield_to_cycle).
+_PIECE = 0.0005
 _LEVEL = {
     ControllerStatus.NORMAL: DiagnosticStatus.OK,
     ControllerStatus.AVOIDING: DiagnosticStatus.OK,
@@ -91,6 +96,7 @@ class Controller(Node):
         self._obstacles: ObstacleSet | None = None
         self._requests: deque = deque()
         self.dropped = {'joint_states': 0, 'obstacles': 0, 'goal': 0}
+        self.cloud_ms: deque[float] = deque(maxlen=300)  # arrival to hand-over, per cloud
         self._last_out: ControlOutput | None = None
         self._last_status: int | None = None
         self._logged: dict[tuple, float] = {}  # (code, reason) -> when last logged
@@ -99,6 +105,9 @@ class Controller(Node):
 
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.cmd_pub = self.create_publisher(Float64MultiArray, cfg.topics.command, 1)
+        # One command message, reused: its data is set from an array.array('d'), which the
+        # generated setter takes without checking every element.
+        self._cmd = Float64MultiArray()
         self.status_pub = self.create_publisher(Int8, '~/status', latched)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 1)
@@ -119,6 +128,10 @@ class Controller(Node):
         self.create_timer(1.0 / cfg.diagnostics_rate_hz, self._publish_diagnostics)
         if cfg.marker_rate_hz > 0:
             self.create_timer(1.0 / cfg.marker_rate_hz, self._publish_markers)
+        self._callbacks_realtime: str | None = None
+        if cfg.realtime_priority > 0:
+            # Run once, on the thread that spins this node.
+            self._rt_timer = self.create_timer(0.0, self._enter_callbacks_realtime)
 
         self.loop = PeriodicThread(self.period, self._cycle, name='controller',
                                    realtime_priority=cfg.realtime_priority,
@@ -155,8 +168,23 @@ class Controller(Node):
             return
         self._theta = (theta, now - min(age, 1.0))
 
+    def _enter_callbacks_realtime(self) -> None:
+        """SCHED_FIFO one below the loop for the thread running the callbacks: preempted by
+        another process while holding the interpreter lock, it would stall the loop."""
+        self._rt_timer.cancel()
+        self.destroy_timer(self._rt_timer)
+        priority = max(1, self.cfg.realtime_priority - 1)
+        error = enter_realtime(priority)
+        self._callbacks_realtime = error or f'SCHED_FIFO {priority}'
+        if error:
+            self.get_logger().warning(f'callbacks: {error}; running on with normal scheduling')
+        else:
+            self.get_logger().info(f'callbacks: SCHED_FIFO priority {priority}')
+
     def _on_cloud(self, msg: PointCloud2) -> None:
         now = time.monotonic()
+        pause = self._yield_to_loop  # the loop runs between the pieces of this work
+        pause()
         try:
             if msg.header.frame_id not in ('', self.base_frame):
                 raise MessageError(f'frame {msg.header.frame_id!r} is not {self.base_frame!r}')
@@ -168,9 +196,13 @@ class Controller(Node):
                                       throttle_duration_sec=1.0)
             return
         obs = self.cfg.obstacles
-        built = ObstacleSet.build(points, now, obs.cluster_tolerance, obs.max_obstacles)
+        built = ObstacleSet.build(points, now, obs.cluster_tolerance, obs.max_obstacles, pause)
         with self._lock:
             self._obstacles = built
+        self.cloud_ms.append((time.monotonic() - now) * 1e3)
+
+    def _yield_to_loop(self) -> None:
+        self.loop.yield_to_cycle(_PIECE)
 
     def _on_goal(self, msg: PoseStamped) -> None:
         p, o = msg.pose.position, msg.pose.orientation
@@ -233,7 +265,9 @@ class Controller(Node):
             out = ctrl.step(None, obstacles, now)
         else:
             out = ctrl.step(theta[0], obstacles, now, theta[1])
-        self.cmd_pub.publish(Float64MultiArray(data=out.u.tolist()))
+        cmd = self._cmd
+        cmd.data = array.array('d', out.u.tobytes())
+        self.cmd_pub.publish(cmd)
         code = int(out.status)
         if code != self._last_status or now >= self._next_status:
             self.status_pub.publish(Int8(data=code))
@@ -265,13 +299,17 @@ class Controller(Node):
     def _publish_diagnostics(self) -> None:
         out = self._last_out
         stats = self.loop.stats
+        self._yield_to_loop()
         values: dict[str, object] = {f'loop.{k}': v for k, v in stats.summary().items()}
+        self._yield_to_loop()
         periods, _, lateness = stats.samples()
         values.update({f'loop.{k}': v for k, v in
                        loop_timing(periods, lateness, self.period * 1e3).items()})
+        self._yield_to_loop()
         values['loop.errors'] = self.loop.errors
         values['loop.realtime'] = (self.loop.realtime_error or
                                    ('SCHED_FIFO' if self.loop.realtime_active else 'off'))
+        values['callbacks.realtime'] = self._callbacks_realtime or 'off'
         with self._lock:
             values.update({f'dropped.{k}': v for k, v in self.dropped.items()})
             obstacles = self._obstacles
@@ -293,6 +331,8 @@ class Controller(Node):
                 values['clearance.links_m'] = float(out.links.clearance.min())
             if out.ee is not None:
                 values['clearance.tool_m'] = out.ee.clearance
+        if self.cloud_ms:
+            values['obstacles.handover_max_ms'] = max(self.cloud_ms)
         if obstacles is not None:
             values['obstacles.count'] = len(obstacles)
             values['obstacles.points'] = obstacles.count
@@ -303,12 +343,14 @@ class Controller(Node):
                                           for k, v in values.items()])
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
+        self._yield_to_loop()
         self.diag_pub.publish(msg)
 
     def _publish_markers(self) -> None:
         out = self._last_out
         if out is None or out.frame is None:
             return
+        self._yield_to_loop()
         stamp = self.get_clock().now().to_msg()
         markers = MarkerArray()
         # One SPHERE_LIST per sphere radius (a list has one scale).
@@ -330,6 +372,7 @@ class Controller(Node):
             for point in out.ee.points:
                 lines.points += [_point(out.frame.tool_position), _point(point)]
         markers.markers.append(lines)
+        self._yield_to_loop()
         arrow = Marker(ns='repulsion', id=0, type=Marker.ARROW, action=Marker.ADD)
         arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.01, 0.02, 0.03
         arrow.color = ColorRGBA(r=1.0, g=0.0, b=0.0, a=1.0)
@@ -351,6 +394,7 @@ class Controller(Node):
             m.header.stamp = stamp
             if m.type != Marker.SPHERE:
                 m.pose.orientation.w = 1.0
+        self._yield_to_loop()
         self.marker_pub.publish(markers)
 
     def close(self) -> None:

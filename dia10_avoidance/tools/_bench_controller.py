@@ -52,6 +52,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--load-processes', type=int, default=os.cpu_count() or 2,
                         help='busy processes of the loaded run (default: one per CPU)')
     parser.add_argument('--no-loaded', action='store_true', help='skip the loaded run')
+    parser.add_argument('--realtime-priority', type=int, default=None,
+                        help="the node's realtime_priority parameter for the loop runs "
+                        '(SCHED_FIFO priority of its control thread, its callbacks one '
+                        "below; 0: normal scheduling; default: the profile's value)")
+    parser.add_argument('--no-compute', action='store_true',
+                        help='skip the compute sweep (loop timing only)')
 
 
 # a synthetic person near the arm at p0 ------------------------------------------------------
@@ -100,9 +106,12 @@ def _model(profile):
 
 
 def compute_sweep(profile, counts, cycles: int, node) -> tuple[dict, dict]:
+    import array
+
     from std_msgs.msg import Float64MultiArray
 
     pub = node.create_publisher(Float64MultiArray, 'bench/commands', 1)
+    msg = Float64MultiArray()  # published as the node does (nodes/controller.py _cycle)
     robot, q0 = _model(profile)
     cfg = profile['controller']
     period = 1.0 / cfg.rate_hz
@@ -126,7 +135,8 @@ def compute_sweep(profile, counts, cycles: int, node) -> tuple[dict, dict]:
             c0 = time.thread_time()
             t0 = time.perf_counter()
             out = ctrl.step(theta, obstacles, t)
-            pub.publish(Float64MultiArray(data=out.u.tolist()))
+            msg.data = array.array('d', out.u.tobytes())
+            pub.publish(msg)
             elapsed = time.perf_counter() - t0
             if k >= 50:  # warm-up
                 times.append(elapsed * 1e3)
@@ -183,6 +193,10 @@ def loop_run(profile_path: str, duration: float, points: int, env: dict) -> dict
         time.sleep(duration)
         periods, compute, lateness = node.loop.stats.samples()
         statuses = node._last_out.status.name
+        handover = list(node.cloud_ms)
+        realtime = {'loop': node.loop.realtime_error or
+                    ('SCHED_FIFO' if node.loop.realtime_active else 'off'),
+                    'callbacks': node._callbacks_realtime or 'off'}
     finally:
         node.loop.stop()
         executor.shutdown(timeout_sec=1.0)
@@ -194,11 +208,14 @@ def loop_run(profile_path: str, duration: float, points: int, env: dict) -> dict
     out = {'period_error_ms': {k: result[f'period_error_ms_{k}'] for k in ('p50', 'p99', 'max')},
            'late_cycles': int(result['late_cycles']), 'cycles': len(lateness),
            'loop_compute_ms': _ms(percentiles(compute, 'x')),
-           'period_ms': _ms(percentiles(periods, 'x')), 'status_at_end': statuses}
+           'period_ms': _ms(percentiles(periods, 'x')), 'status_at_end': statuses,
+           'cloud_handover_ms': _ms(percentiles(handover, 'x')), 'scheduling': realtime}
     print(f'  loop {duration:g} s: period error p50 {out["period_error_ms"]["p50"]:.3f} ms, '
           f'p99 {out["period_error_ms"]["p99"]:.3f} ms, max {out["period_error_ms"]["max"]:.2f}'
           f' ms; late (> 1 ms) {out["late_cycles"]} of {out["cycles"]}; compute in loop p99 '
-          f'{out["loop_compute_ms"]["p99"]:.3f} ms', flush=True)
+          f'{out["loop_compute_ms"]["p99"]:.3f} ms; cloud hand-over p50 '
+          f'{out["cloud_handover_ms"]["p50"]:.1f} ms, max {out["cloud_handover_ms"]["max"]:.1f}'
+          f' ms; scheduling {realtime}', flush=True)
     return out
 
 
@@ -237,22 +254,27 @@ def run(args: argparse.Namespace) -> dict:
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env = dict(os.environ)
-    rclpy.init(args=['bench', '--ros-args', '--params-file', profile_path])
+    ros_args = ['bench', '--ros-args', '--params-file', profile_path]
+    if args.realtime_priority is not None:
+        ros_args += ['-p', f'controller:realtime_priority:={args.realtime_priority}']
+    rclpy.init(args=ros_args)
     try:
         bench_node = rclpy.create_node('bench_controller')
         print(f'dia10-bench controller: {profile.robot.controlled_joints.__len__()} joints, '
               f'{args.cycles} cycles per point count, loop {args.duration:g} s at '
               f'{profile["controller"].rate_hz:g} Hz (ROS_DOMAIN_ID {domain})', flush=True)
         result: dict = {}
-        result['compute_ms'], result['compute_cpu_ms'], result['index_ms'] = compute_sweep(
-            profile, args.points, args.cycles, bench_node)
+        if not args.no_compute:
+            result['compute_ms'], result['compute_cpu_ms'], result['index_ms'] = \
+                compute_sweep(profile, args.points, args.cycles, bench_node)
         result.update(loop_run(profile_path, args.duration, args.loop_points, env))
         if not args.no_loaded:
             print(f' loaded: {args.load_processes} busy processes', flush=True)
             with cpu_load(args.load_processes):
                 loaded: dict = {}
-                loaded['compute_ms'], loaded['compute_cpu_ms'], loaded['index_ms'] = \
-                    compute_sweep(profile, args.points, args.cycles, bench_node)
+                if not args.no_compute:
+                    loaded['compute_ms'], loaded['compute_cpu_ms'], loaded['index_ms'] = \
+                        compute_sweep(profile, args.points, args.cycles, bench_node)
                 loaded.update(loop_run(profile_path, args.duration, args.loop_points, env))
                 loaded['load_processes'] = args.load_processes
             result['loaded'] = loaded
@@ -260,7 +282,11 @@ def run(args: argparse.Namespace) -> dict:
     finally:
         rclpy.try_shutdown()
     result['settings'] = {'cycles': args.cycles, 'duration_s': args.duration,
-                          'loop_points': args.loop_points, 'cpus': os.cpu_count()}
+                          'loop_points': args.loop_points, 'cpus': os.cpu_count(),
+                          'realtime_priority': (profile['controller'].realtime_priority
+                                                if args.realtime_priority is None
+                                                else args.realtime_priority),
+                          'load_average': os.getloadavg()}
     return result
 
 

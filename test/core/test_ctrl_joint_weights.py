@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dia10_avoidance.core.joint_weights import joint_weights, limit_criterion, limit_gradient
+from dia10_avoidance.core.joint_weights import (
+    JointWeights,
+    joint_weights,
+    limit_criterion,
+    limit_gradient,
+)
 
 LO = np.array([-1.0, 0.0, -np.pi])
 HI = np.array([1.0, 2.0, np.pi / 2])
@@ -65,3 +70,24 @@ def test_w_is_finite_and_capped_at_and_beyond_the_limits():
 def test_joints_without_finite_limits_weigh_one():
     w = joint_weights(np.array([5.0]), np.array([-np.inf]), np.array([np.inf]))
     assert w[0] == 1.0
+
+
+def test_fixed_limit_weights_match_the_formula_everywhere():
+    """JointWeights (the per-cycle form) against 1 + |eq. 9| written out, inside, at and
+    beyond the limits, and for a joint without limits."""
+    lo = np.array([-1.0, 0.0, -np.pi, -np.inf])
+    hi = np.array([1.0, 2.0, np.pi / 2, np.inf])
+    weights = JointWeights(lo, hi, weight_max=1e6)
+    rng = np.random.default_rng(1)
+    for _ in range(500):
+        theta = rng.uniform([-1.2, -0.2, -3.3, -10.0], [1.2, 2.2, 1.7, 10.0])
+        expected = []
+        for t, a, b in zip(theta, lo, hi, strict=True):
+            if not np.isfinite(a):
+                expected.append(1.0)
+            elif t <= a or t >= b:
+                expected.append(1e6)
+            else:
+                expected.append(min(1.0 + abs(eq9(t, a, b)), 1e6))
+        np.testing.assert_allclose(weights(theta), expected, rtol=1e-12)
+    assert np.all(weights(np.array([np.nan, 1.0, 0.0, 0.0]))[:1] == 1e6)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -74,3 +76,40 @@ def test_empty_and_non_finite_input():
     obs = ObstacleSet.build(pts, 0.0)
     assert obs.count == 2 and len(obs) == 1
     assert ObstacleSet.empty(3.0).time == 3.0
+
+
+def test_nearest_over_many_obstacles_matches_brute_force_and_survives_replace():
+    """One tree query for every (point, obstacle) pair: the same answer as a search per
+    obstacle, also when only some pairs are within reach of the bound."""
+    rng = np.random.default_rng(7)
+    centres = rng.uniform(-2.0, 2.0, size=(12, 3))
+    clouds = [blob(c, int(n), 0.03, i) for i, (c, n) in
+              enumerate(zip(centres, rng.integers(5, 400, 12), strict=True))]
+    obs = ObstacleSet.build(np.vstack(clouds), 0.0, cluster_tolerance=0.1, max_obstacles=16)
+    query = rng.uniform(-2.5, 2.5, size=(40, 3))
+    limit = 0.7
+    for o_set in (obs, dataclasses.replace(obs, time=1.0)):
+        dist, near = o_set.nearest(query, limit)
+        for k, o in enumerate(o_set.obstacles):
+            d = np.linalg.norm(query[:, None] - o.points[None], axis=2)
+            best = d.min(axis=1)
+            expected = np.where(best <= limit, best, np.inf)
+            np.testing.assert_allclose(dist[:, k], expected, rtol=1e-12)
+            hit = np.isfinite(expected)
+            np.testing.assert_allclose(near[hit, k], o.points[d[hit].argmin(axis=1)])
+            assert np.all(np.isnan(near[~hit, k]))
+    with pytest.raises(ValueError, match='max_distance'):
+        obs.nearest(query, np.inf)
+
+
+def test_build_calls_pause_between_its_steps_and_gives_the_same_set():
+    pts = np.vstack([blob([0, 0, 0], 2000, 0.1, 8), blob([1.5, 0, 0], 300, 0.05, 9)])
+    calls = []
+    paused = ObstacleSet.build(pts, 0.0, pause=lambda: calls.append(1))
+    plain = ObstacleSet.build(pts, 0.0)
+    assert len(calls) >= 5
+    assert len(paused) == len(plain) == 2
+    for a, b in zip(paused.obstacles, plain.obstacles, strict=True):
+        np.testing.assert_array_equal(a.points, b.points)
+    query = np.array([[0.5, 0.0, 0.0], [1.2, 0.1, 0.0]])
+    np.testing.assert_array_equal(paused.nearest(query, 1.0)[0], plain.nearest(query, 1.0)[0])

@@ -6,7 +6,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from dia10_avoidance.core.kinematics import rotation_error
+from dia10_avoidance.core.kinematics import (
+    matrix_to_quaternion,
+    quaternion_to_matrix,
+    rotation_error,
+    rpy_to_matrix,
+)
 from dia10_avoidance.core.pose_control import (
     clamp_norm,
     orientation_error,
@@ -96,3 +101,18 @@ def test_clamp_norm_keeps_the_direction():
     assert s == pytest.approx(0.2)
     v, s = clamp_norm(np.array([0.3, 0.4, 0.0]), 1.0)
     assert s == 1.0 and np.linalg.norm(v) == pytest.approx(0.5)
+
+
+def test_quaternion_error_matches_pinocchio_also_near_half_turns():
+    rng = np.random.default_rng(5)
+    rotations = [rpy_to_matrix(*rng.uniform(-np.pi, np.pi, 3)) for _ in range(300)]
+    # Half turns about each axis: the branches of the largest diagonal term.
+    rotations += [np.diag(d) for d in ([1.0, -1, -1], [-1.0, 1, -1], [-1.0, -1, 1])]
+    for r_d in rotations[:-3]:
+        for r in (rotations[0], np.eye(3)):
+            expected = matrix_to_quaternion(r_d @ r.T)
+            np.testing.assert_allclose(quaternion_error(r_d, r), expected, atol=1e-12)
+    for r_d in rotations[-3:]:
+        q = quaternion_error(r_d, np.eye(3))
+        assert np.linalg.norm(q) == pytest.approx(1.0) and q[3] >= 0.0
+        np.testing.assert_allclose(quaternion_to_matrix(q), r_d, atol=1e-12)
