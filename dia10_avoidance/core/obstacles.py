@@ -129,7 +129,8 @@ class ObstacleSet:
             obstacles.append(Obstacle(members, centre, radius))
             pause()
         obstacles = tuple(obstacles)
-        return cls(obstacles, float(time), int(pts.shape[0]), ObstacleIndex(obstacles, pause))
+        return cls(obstacles, float(time), int(pts.shape[0]),
+                   index=ObstacleIndex(obstacles, pause))
 
     def age(self, t: float) -> float:
         return float(t) - self.time

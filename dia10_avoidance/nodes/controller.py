@@ -63,6 +63,9 @@ _SWITCH_INTERVAL = 0.0002
 # about this much interpreter time, each started only if the loop's next cycle is further
 # away (PeriodicThread.yield_to_cycle).
 _PIECE = 0.0005
+# ... but one job waits for the loop for at most this long in total (s), so the obstacle
+# data is never held back by more than this when the loop itself runs late.
+_YIELD_BUDGET = 0.02
 _LEVEL = {
     ControllerStatus.NORMAL: DiagnosticStatus.OK,
     ControllerStatus.AVOIDING: DiagnosticStatus.OK,
@@ -97,6 +100,7 @@ class Controller(Node):
         self._requests: deque = deque()
         self.dropped = {'joint_states': 0, 'obstacles': 0, 'goal': 0}
         self.cloud_ms: deque[float] = deque(maxlen=300)  # arrival to hand-over, per cloud
+        self._yield_until = 0.0  # monotonic s: the current callback job stops yielding then
         self._last_out: ControlOutput | None = None
         self._last_status: int | None = None
         self._logged: dict[tuple, float] = {}  # (code, reason) -> when last logged
@@ -183,6 +187,7 @@ class Controller(Node):
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         now = time.monotonic()
+        self._yield_until = now + _YIELD_BUDGET
         pause = self._yield_to_loop  # the loop runs between the pieces of this work
         pause()
         try:
@@ -202,7 +207,8 @@ class Controller(Node):
         self.cloud_ms.append((time.monotonic() - now) * 1e3)
 
     def _yield_to_loop(self) -> None:
-        self.loop.yield_to_cycle(_PIECE)
+        if time.monotonic() < self._yield_until:
+            self.loop.yield_to_cycle(_PIECE)
 
     def _on_goal(self, msg: PoseStamped) -> None:
         p, o = msg.pose.position, msg.pose.orientation
@@ -299,6 +305,7 @@ class Controller(Node):
     def _publish_diagnostics(self) -> None:
         out = self._last_out
         stats = self.loop.stats
+        self._yield_until = time.monotonic() + _YIELD_BUDGET
         self._yield_to_loop()
         values: dict[str, object] = {f'loop.{k}': v for k, v in stats.summary().items()}
         self._yield_to_loop()
@@ -350,6 +357,7 @@ class Controller(Node):
         out = self._last_out
         if out is None or out.frame is None:
             return
+        self._yield_until = time.monotonic() + _YIELD_BUDGET
         self._yield_to_loop()
         stamp = self.get_clock().now().to_msg()
         markers = MarkerArray()

@@ -13,6 +13,12 @@ process, for --duration seconds, closed around mock_robot (its own process) with
 feeder process publishing --loop-points points at 30 Hz. ``loaded``: the same with
 --load-processes busy processes. Loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on
 a private ROS_DOMAIN_ID.
+
+Scheduling: the node's ``realtime_priority`` (the profile's, or --realtime-priority) applies
+to the loop runs (SCHED_FIFO for the control thread, one below for its callbacks) and to the
+compute sweep's thread, as the loop runs; ``scheduling`` and ``compute_scheduling`` in the
+JSON say what the system granted. cloud_handover_ms: from a cloud's callback to its obstacle
+set handed to the loop (the indexing waits for the loop's cycles, nodes/controller.py).
 """
 
 from __future__ import annotations
@@ -234,6 +240,23 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 @contextlib.contextmanager
+def loop_scheduling(priority: int):
+    """The calling thread under SCHED_FIFO ``priority`` (as the node's loop runs) while
+    inside; yields what it got ('SCHED_FIFO', 'off' or why it was refused)."""
+    from ..nodes._realtime import enter_realtime
+
+    if priority <= 0:
+        yield 'off'
+        return
+    error = enter_realtime(priority)
+    try:
+        yield error or 'SCHED_FIFO'
+    finally:
+        if error is None:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+@contextlib.contextmanager
 def cpu_load(processes: int):
     """``processes`` busy loops in their own processes (stopped by their pids)."""
     procs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'],
@@ -255,6 +278,8 @@ def run(args: argparse.Namespace) -> dict:
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env = dict(os.environ)
     ros_args = ['bench', '--ros-args', '--params-file', profile_path]
+    priority = (profile['controller'].realtime_priority if args.realtime_priority is None
+                else args.realtime_priority)
     if args.realtime_priority is not None:
         ros_args += ['-p', f'controller:realtime_priority:={args.realtime_priority}']
     rclpy.init(args=ros_args)
@@ -265,16 +290,18 @@ def run(args: argparse.Namespace) -> dict:
               f'{profile["controller"].rate_hz:g} Hz (ROS_DOMAIN_ID {domain})', flush=True)
         result: dict = {}
         if not args.no_compute:
-            result['compute_ms'], result['compute_cpu_ms'], result['index_ms'] = \
-                compute_sweep(profile, args.points, args.cycles, bench_node)
+            with loop_scheduling(priority) as result['compute_scheduling']:
+                result['compute_ms'], result['compute_cpu_ms'], result['index_ms'] = \
+                    compute_sweep(profile, args.points, args.cycles, bench_node)
         result.update(loop_run(profile_path, args.duration, args.loop_points, env))
         if not args.no_loaded:
             print(f' loaded: {args.load_processes} busy processes', flush=True)
             with cpu_load(args.load_processes):
                 loaded: dict = {}
                 if not args.no_compute:
-                    loaded['compute_ms'], loaded['compute_cpu_ms'], loaded['index_ms'] = \
-                        compute_sweep(profile, args.points, args.cycles, bench_node)
+                    with loop_scheduling(priority) as loaded['compute_scheduling']:
+                        loaded['compute_ms'], loaded['compute_cpu_ms'], loaded['index_ms'] = \
+                            compute_sweep(profile, args.points, args.cycles, bench_node)
                 loaded.update(loop_run(profile_path, args.duration, args.loop_points, env))
                 loaded['load_processes'] = args.load_processes
             result['loaded'] = loaded
@@ -283,9 +310,7 @@ def run(args: argparse.Namespace) -> dict:
         rclpy.try_shutdown()
     result['settings'] = {'cycles': args.cycles, 'duration_s': args.duration,
                           'loop_points': args.loop_points, 'cpus': os.cpu_count(),
-                          'realtime_priority': (profile['controller'].realtime_priority
-                                                if args.realtime_priority is None
-                                                else args.realtime_priority),
+                          'realtime_priority': priority,
                           'load_average': os.getloadavg()}
     return result
 
