@@ -43,12 +43,16 @@ class ControlFrame:
         """grad eta = J_c^T n (k x n) for the spheres ``spheres`` and unit normals (k x 3)."""
         p = self.centres[spheres]
         n = normals
-        pxn = np.empty_like(n)  # p x n, written out: np.cross costs more than the rest
-        pxn[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]
-        pxn[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
-        pxn[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
-        jac = self._world_jacobian
-        return self._mask[spheres] * (n @ jac[:3] + pxn @ jac[3:])
+        # [n, p x n] (k x 6) times the 6 x n WORLD columns: one product (np.cross and two
+        # products cost more than the rest together).
+        g = np.empty((n.shape[0], 6))
+        g[:, :3] = n
+        np.subtract(p[:, _YZX] * n[:, _ZXY], p[:, _ZXY] * n[:, _YZX], out=g[:, 3:])
+        return self._mask[spheres] * np.dot(g, self._world_jacobian)
+
+
+_YZX = np.array([1, 2, 0])
+_ZXY = np.array([2, 0, 1])
 
 
 class ControlPoints:
@@ -86,6 +90,10 @@ class ControlPoints:
         self._joints, self._joint_of = np.unique(self.layout.joints, return_inverse=True)
         self._joint_list = [int(j) for j in self._joints]
         self._local = np.ascontiguousarray(self.layout.local, dtype=float)
+        # The controlled velocity columns: a slice when contiguous (cheaper than an index).
+        v = np.asarray(robot.ctrl_v)
+        contiguous = v.size > 0 and np.array_equal(v, np.arange(v[0], v[0] + v.size))
+        self._columns = slice(int(v[0]), int(v[0]) + v.size) if contiguous else v
 
     def __len__(self) -> int:
         return len(self.layout)
@@ -97,8 +105,9 @@ class ControlPoints:
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacement(model, data, robot.tool_frame_id)
         tool = data.oMf[robot.tool_frame_id]
-        jac = pin.getFrameJacobian(model, data, robot.tool_frame_id, _LWA)[:, robot.ctrl_v]
-        world = data.J[:, robot.ctrl_v]
+        cols = self._columns
+        jac = pin.getFrameJacobian(model, data, robot.tool_frame_id, _LWA)[:, cols]
+        world = data.J[:, cols].copy()  # Pinocchio's own buffer: copied
         # One 4 x 4 per sphere-carrying joint (far cheaper than .rotation and .translation).
         placements = data.oMi.tolist()
         h = np.array([placements[j].homogeneous for j in self._joint_list])[self._joint_of]
