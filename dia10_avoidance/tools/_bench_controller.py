@@ -206,6 +206,7 @@ def loop_run(profile_path: str, duration: float, points: int, env: dict) -> dict
     finally:
         node.loop.stop()
         executor.shutdown(timeout_sec=1.0)
+        spinner.join(5.0)  # no callback may still run (and publish) while the node goes
         node.close()
         node.destroy_node()
         for p in procs:
