@@ -36,7 +36,7 @@ needs velocities), :meth:`ReactiveController.step` reads them (once per cycle).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 import math
 
@@ -47,7 +47,7 @@ from .controller_config import ControllerConfig
 from .controller_status import ControllerStatus, StatusFlags, status_of
 from .ee_repulsion import EndEffectorRepulsion, ee_repulsion
 from .escape import EscapeResult, RepulsionRateFilter, escape
-from .joint_weights import joint_weights
+from .joint_weights import JointWeights
 from .kinematics import RobotModel, quaternion_to_matrix
 from .link_repulsion import LinkRepulsion, link_repulsion
 from .motion_limits import LimitedCommand, MotionLimits, limit_command, ramp_to_zero
@@ -120,6 +120,7 @@ class ReactiveController:
         self.limits = MotionLimits(lower.copy(), upper.copy(),
                                    cfg.limits.velocity_scale * robot.theta_velocity_limits,
                                    acc, cfg.limits.position_margin)
+        self._weights = JointWeights(lower, upper, cfg.limits.weight_max)  # eq. (8-9)
         ref = cfg.reference
         self.reference = ReferenceGenerator(PathLimits(
             ref.speed, ref.acceleration, ref.angular_speed, ref.angular_acceleration))
@@ -165,15 +166,19 @@ class ReactiveController:
         self._measured: tuple[np.ndarray, np.ndarray] | None = None  # last tool pose
 
     # obstacle sets ----------------------------------------------------------------------------
-    def observe(self, points: np.ndarray, t: float) -> ObstacleSet:
+    def observe(self, points: np.ndarray, t: float,
+                pause: Callable[[], None] | None = None) -> ObstacleSet:
         """The obstacle set of one cloud (k x 3 points, base frame, m) that arrived at ``t``
         (s, the clock of :meth:`step`): grouped and indexed (obstacles.py) and, when escape
         or SSM is on, with the tracked velocities (``motion``). Call it from one thread, once
-        per cloud, in time order (a stamp that goes back restarts the tracker)."""
+        per cloud, in time order (a stamp that goes back restarts the tracker). ``pause`` is
+        called between the pieces of the work (the node lets its control loop run there)."""
         obs = self.cfg.obstacles
-        built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles)
+        built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause)
         if self.tracker is None:
             return built
+        if pause is not None:
+            pause()
         if self.tracker.time is not None and float(t) <= self.tracker.time:
             self.tracker.reset()
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -390,8 +395,7 @@ class ReactiveController:
         """Steps 7-8: u_task = J_w^+ v_c (eq. 7-9, damped), u_null = alpha J_w^# W^-1 sigma
         (eq. 14-17), then the limits; the result becomes the previous command."""
         cfg = self.cfg
-        w = joint_weights(theta_c, self.limits.lower, self.limits.upper,
-                          cfg.limits.weight_max)
+        w = self._weights(theta_c)
         pinv = weighted_pseudo_inverse(frame.jacobian, w, cfg.singularity.threshold,
                                        cfg.singularity.damping)
         if pinv.damped:
@@ -413,7 +417,7 @@ class ReactiveController:
                                 self.period, self.limits, speed, null_projected)
         up, down = self.limits.room(theta_c)
         margin = self.limits.margin
-        if (np.any(up <= margin) or np.any(down <= margin) or limited.clamped.any()
+        if ((np.minimum(up, down) <= margin).any() or limited.clamped.any()
                 or limited.position_bound.any()):
             flags |= StatusFlags.JOINT_LIMIT
         self._set_previous(limited.u, limited.task, limited.null)
@@ -512,8 +516,7 @@ class ReactiveController:
                 rhs.append(cfg.ee_v_max / (1.0 + np.exp(np.minimum(x, 50.0))))
         a = np.vstack(rows)
         b = np.concatenate(rhs)
-        w_inv = 1.0 / joint_weights(theta_c, self.limits.lower, self.limits.upper,
-                                    cfg.limits.weight_max)
+        w_inv = 1.0 / self._weights(theta_c)
         aw = a * w_inv[None, :]
         gram = aw @ a.T + cfg.singularity.damping ** 2 * np.eye(a.shape[0])
         return aw.T @ np.linalg.solve(gram, b)

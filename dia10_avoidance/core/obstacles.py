@@ -10,18 +10,24 @@ person holds thousands of points of *one* obstacle, so the points are grouped fi
    scipy.sparse.csgraph): points closer than the tolerance are
    always one obstacle, and two obstacles are always more than the tolerance apart;
 3. beyond ``max_obstacles`` the smallest obstacles merge into one, so no point is lost;
-4. each obstacle gets its own scipy cKDTree (one with only a few points is searched
-   directly: a tree query costs more).
+4. all points go into one scipy cKDTree over (x, y, z, k s) with k the obstacle's number and
+   s = ``_LABEL_SPACING`` (1e6 m, far beyond any range of the controller): a query point
+   (x, y, z, k s) finds the nearest point *of obstacle k* at its exact 3-D distance (the
+   fourth coordinates are equal, their difference is exactly 0), and no point of another
+   obstacle is ever within range.
 
 Per cycle :meth:`ObstacleSet.nearest` returns, for every query point and every obstacle, the
 distance to the obstacle's nearest point and that point: an obstacle acts on a control point
-through its nearest point only (its distance eta_k), whatever its number of points. Obstacles
-whose bounding sphere is out of range are skipped without a tree query.
+through its nearest point only (its distance eta_k), whatever its number of points. It is
+one tree query for all (query point, obstacle) pairs (a cKDTree call costs about 25 us
+before it searches anything, on the 2-core machine); pairs whose bound (the obstacle's
+bounding sphere) is out of range are not queried at all.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -29,22 +35,45 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-_BRUTE_FORCE = 48  # obstacles with at most this many points are searched without the tree
+_LABEL_SPACING = 1e6  # m between the obstacles along the index's fourth coordinate
 
 
 @dataclass(frozen=True)
 class Obstacle:
-    """One obstacle: its points, their KD-tree and a bounding sphere."""
+    """One obstacle: its points and a bounding sphere."""
 
     points: np.ndarray  # (k, 3)
-    tree: cKDTree
     centre: np.ndarray  # (3,)
     radius: float
 
 
+class ObstacleIndex:
+    """One cKDTree over the points of every obstacle (module docstring, step 4)."""
+
+    def __init__(self, obstacles: tuple[Obstacle, ...],
+                 pause: Callable[[], object] | None = None) -> None:
+        pause = pause or _no_pause
+        points = np.vstack([o.points for o in obstacles])
+        labels = np.repeat(np.arange(len(obstacles), dtype=float),
+                           [o.points.shape[0] for o in obstacles])
+        pause()
+        # Unbalanced, non-compact trees build and answer faster for clouds like these.
+        self.tree = cKDTree(np.column_stack([points, labels * _LABEL_SPACING]),
+                            balanced_tree=False, compact_nodes=False)  # releases the GIL
+        pause()
+        # The tree answers index N for "none in range": that row is NaN.
+        self.padded = np.vstack([points, np.full((1, 3), np.nan)])
+        self.centres = np.array([o.centre for o in obstacles]).reshape(-1, 3)
+        self.radii = np.array([o.radius for o in obstacles])
+        self.labels = np.arange(len(obstacles), dtype=float) * _LABEL_SPACING
+
+
 @dataclass(frozen=True)
 class ObstacleSet:
-    """The obstacles of one cloud and the time it arrived (seconds, the controller's clock)."""
+    """The obstacles of one cloud and the time it arrived (seconds, the controller's clock).
+
+    ``index`` is built from ``obstacles`` when not given (once per cloud, not per cycle).
+    """
 
     obstacles: tuple[Obstacle, ...]
     time: float
@@ -52,6 +81,11 @@ class ObstacleSet:
     # The tracked velocities of this set (obstacle_tracking.ObstacleMotion), when the
     # controller estimates them (escape, speed and separation monitoring); else None.
     motion: Any = None
+    index: ObstacleIndex | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.index is None and self.obstacles:
+            object.__setattr__(self, 'index', ObstacleIndex(self.obstacles))
 
     def __len__(self) -> int:
         return len(self.obstacles)
@@ -63,13 +97,21 @@ class ObstacleSet:
 
     @classmethod
     def build(cls, points: np.ndarray, time: float, cluster_tolerance: float = 0.1,
-              max_obstacles: int = 16) -> ObstacleSet:
-        """Group and index ``points`` (k x 3, m, base frame); non-finite rows are dropped."""
+              max_obstacles: int = 16,
+              pause: Callable[[], object] | None = None) -> ObstacleSet:
+        """Group and index ``points`` (k x 3, m, base frame); non-finite rows are dropped.
+
+        ``pause``, when given, is called between the steps (each well under a millisecond
+        at 20k points): a node's real-time loop can run there (nodes/_realtime.py).
+        """
+        pause = pause or _no_pause
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         pts = pts[np.isfinite(pts).all(axis=1)]
         if pts.shape[0] == 0:
             return cls.empty(time)
-        labels = cluster_labels(pts, cluster_tolerance)
+        pause()
+        labels = cluster_labels(pts, cluster_tolerance, pause)
+        pause()
         count = int(labels.max()) + 1
         sizes = np.bincount(labels, minlength=count)
         order = np.argsort(-sizes, kind='stable')
@@ -82,15 +124,17 @@ class ObstacleSet:
         obstacles = []
         sort = np.argsort(labels, kind='stable')
         bounds = np.searchsorted(labels[sort], np.arange(count + 1))
+        pause()
         for k in order:
             members = pts[sort[bounds[k]:bounds[k + 1]]]
             lo, hi = members.min(axis=0), members.max(axis=0)
             centre = 0.5 * (lo + hi)
             radius = float(np.sqrt(((members - centre) ** 2).sum(axis=1).max()))
-            # Unbalanced, non-compact trees build and answer faster for clouds like these.
-            tree = cKDTree(members, balanced_tree=False, compact_nodes=False)
-            obstacles.append(Obstacle(members, tree, centre, radius))
-        return cls(tuple(obstacles), float(time), int(pts.shape[0]))
+            obstacles.append(Obstacle(members, centre, radius))
+            pause()
+        obstacles = tuple(obstacles)
+        return cls(obstacles, float(time), int(pts.shape[0]),
+                   index=ObstacleIndex(obstacles, pause))
 
     def age(self, t: float) -> float:
         return float(t) - self.time
@@ -98,40 +142,33 @@ class ObstacleSet:
     def nearest(self, query: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
         """Distances (m x K) and nearest points (m x K x 3) of every obstacle.
 
-        Entries farther than ``max_distance`` are ``inf`` (their point is NaN).
+        Entries farther than ``max_distance`` (m, below 1e5) are ``inf`` (their point is NaN).
         """
         query = np.asarray(query, dtype=float)
         m, k = query.shape[0], len(self.obstacles)
         dist = np.full((m, k), np.inf)
-        near = np.full((m, k, 3), np.nan)
         if k == 0:
-            return dist, near
-        centres, radii = self._bounds
-        diff = query[:, None, :] - centres[None]
-        gap = np.sqrt((diff * diff).sum(axis=2)).min(axis=0) - radii  # bound per obstacle
-        for i in np.flatnonzero(gap <= max_distance):
-            obs = self.obstacles[i]
-            if obs.points.shape[0] <= _BRUTE_FORCE:  # cheaper than a tree query
-                gaps = query[:, None, :] - obs.points[None]
-                sq = (gaps * gaps).sum(axis=2)
-                idx = sq.argmin(axis=1)
-                d = np.sqrt(sq[np.arange(m), idx])
-                d[d > max_distance] = np.inf
-            else:
-                d, idx = obs.tree.query(query, k=1, distance_upper_bound=max_distance)
-            hit = d < np.inf
-            dist[hit, i] = d[hit]
-            near[hit, i] = obs.points[idx[hit]]
+            return dist, np.full((m, k, 3), np.nan)
+        if not max_distance < 0.1 * _LABEL_SPACING:
+            raise ValueError(f'max_distance {max_distance} m is not below '
+                             f'{0.1 * _LABEL_SPACING:g} m')
+        index = self.index
+        diff = query[:, None, :] - index.centres[None]
+        # A lower bound of each pair's distance: to the obstacle's bounding sphere.
+        reach = np.einsum('mki,mki->mk', diff, diff) <= (max_distance + index.radii) ** 2
+        rows, cols = np.nonzero(reach)
+        if rows.size == 0:
+            return dist, np.full((m, k, 3), np.nan)
+        pairs = np.empty((rows.size, 4))
+        pairs[:, :3] = query[rows]
+        pairs[:, 3] = index.labels[cols]
+        d, idx = index.tree.query(pairs, k=1, distance_upper_bound=max_distance)
+        dist[rows, cols] = d
+        if rows.size == m * k:  # every pair queried, in row-major order
+            return dist, index.padded[idx].reshape(m, k, 3)
+        near = np.full((m, k, 3), np.nan)
+        near[rows, cols] = index.padded[idx]
         return dist, near
-
-    @property
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        bounds = self.__dict__.get('_bounds_cache')
-        if bounds is None:
-            bounds = (np.array([o.centre for o in self.obstacles]).reshape(-1, 3),
-                      np.array([o.radius for o in self.obstacles]))
-            object.__setattr__(self, '_bounds_cache', bounds)
-        return bounds
 
 
 # The 13 "forward" neighbours of a voxel: with their opposites, the 26-neighbourhood.
@@ -139,13 +176,23 @@ _FORWARD = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in 
                      if (i, j, k) > (0, 0, 0)], dtype=np.int64)
 
 
-def cluster_labels(points: np.ndarray, tolerance: float) -> np.ndarray:
-    """Obstacle label (0..K-1) of every point: connected touching voxels (see module doc)."""
+def _no_pause() -> None:
+    return None
+
+
+def cluster_labels(points: np.ndarray, tolerance: float,
+                   pause: Callable[[], object] | None = None) -> np.ndarray:
+    """Obstacle label (0..K-1) of every point: connected touching voxels (see module doc).
+
+    ``pause`` as in :meth:`ObstacleSet.build`."""
+    pause = pause or _no_pause
     cells = np.floor(points / tolerance).astype(np.int64)
     cells -= cells.min(axis=0) - 1  # every neighbour index >= 0
     dims = cells.max(axis=0) + 2
     keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    pause()
     voxels, inverse = np.unique(keys, return_inverse=True)
+    pause()
     n = voxels.shape[0]
     if n == 1:
         return np.zeros(points.shape[0], dtype=int)
@@ -157,5 +204,6 @@ def cluster_labels(points: np.ndarray, tolerance: float) -> np.ndarray:
     hit = voxels[at] == wanted
     src = np.tile(np.arange(n), len(offsets))[hit]
     graph = coo_matrix((np.ones(src.shape[0]), (src, at[hit])), shape=(n, n))
+    pause()
     _, voxel_label = connected_components(graph, directed=False)
     return voxel_label[inverse.reshape(-1)]
