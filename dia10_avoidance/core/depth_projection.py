@@ -12,7 +12,9 @@ Eq. (24) takes it to the base frame: p_r = R_rd p_d + p_rd.
 Both steps are linear in z_p, so for every pixel the base-frame ray
 ``ray = R_rd [(x_p - cx)/fx, (y_p - cy)/fy, 1]^T`` is computed once per camera model
 (:class:`DepthProjector`), and a frame costs ``p_r = z_p ray + p_rd`` per valid pixel, in
-float32.
+float32 (the rays are stored per raw depth unit, so a 16UC1 frame needs no metre
+conversion of its own, and interleaved x y z, so the valid pixels' rays are one row
+selection; the products run in OpenCV, whose per-element loops beat numpy's on 3-wide rows).
 
 Depth encodings (REP-118): ``16UC1`` is millimetres with 0 = no reading; ``32FC1`` is
 metres with NaN = no reading. Either way a pixel outside the range gate
@@ -25,10 +27,12 @@ from dataclasses import dataclass
 import math
 import sys
 
+import cv2
 import numpy as np
 
 # encoding -> (pixel type, metres per unit)
 ENCODINGS = {'16UC1': (np.dtype('uint16'), 0.001), '32FC1': (np.dtype('float32'), 1.0)}
+_ROW = np.dtype((np.void, 12))  # one x y z float32 point as a single 12-byte item
 
 
 class DepthError(ValueError):
@@ -166,6 +170,14 @@ class DepthProjector:
         # ray = R_rd [x/z, y/z, 1]: three flat float32 arrays, one per base axis.
         self.rays = tuple(np.ascontiguousarray(r, dtype=np.float32) for r in rays)
         self.origin = origin.astype(np.float32)
+        # the same rays interleaved (one 12-byte row per pixel) per raw depth unit: metres
+        # for 32FC1, millimetres for 16UC1 (ray / 1000, so z_p needs no conversion)
+        self._rows = {}
+        for dtype, (_, scale) in ((np.dtype('float32'), ENCODINGS['32FC1']),
+                                  (np.dtype('uint16'), ENCODINGS['16UC1'])):
+            rows = np.stack([r * scale for r in rays], axis=1).astype(np.float32)
+            self._rows[dtype] = rows.view(_ROW).reshape(-1)
+        self._origin_scalar = (*(float(v) for v in self.origin), 0.0)
         z_lo = np.full(rays[0].shape, self.min_range)
         z_hi = np.full(rays[0].shape, self.max_range)
         self.workspace = None
@@ -198,10 +210,10 @@ class DepthProjector:
     def matches(self, camera: CameraModel) -> bool:
         return camera == self.camera
 
-    def valid_indices(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Flat indices (into the decimated grid) of the pixels inside their depth window,
-        and their z_p (float32, m). uint16 input is 16UC1 millimetres; float32 is metres
-        (NaN and inf fail every comparison, so they are never valid)."""
+    def valid_mask(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pixels inside their depth window (a flat bool mask over the decimated grid)
+        and the flat raw depth. uint16 input is 16UC1 millimetres; float32 is metres (NaN
+        and inf fail every comparison, so they are never valid)."""
         cam = self.camera
         if depth.shape != (cam.height, cam.width):
             raise DepthError('size', f'image is {depth.shape[1]} x {depth.shape[0]}, camera '
@@ -212,31 +224,39 @@ class DepthProjector:
         flat = depth.reshape(-1)  # copies only when decimated or the rows are padded
         if flat.dtype == np.uint16:
             lo, hi = self.window_mm
-            idx = np.flatnonzero((flat >= lo) & (flat <= hi))
-            z = flat[idx].astype(np.float32)
-            z *= np.float32(0.001)
-            return idx, z
-        if flat.dtype != np.float32:
+        elif flat.dtype == np.float32:
+            lo, hi = self.window_m
+        else:
             raise DepthError('encoding', f'depth array of type {flat.dtype}')
-        lo, hi = self.window_m
         with np.errstate(invalid='ignore'):
-            idx = np.flatnonzero((flat >= lo) & (flat <= hi))
-        return idx, flat[idx]
+            mask = flat >= lo
+            mask &= flat <= hi
+        return mask, flat
+
+    def valid_indices(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flat indices (into the decimated grid) of the pixels inside their depth window,
+        and their z_p (float32, m)."""
+        mask, flat = self.valid_mask(depth)
+        idx = np.flatnonzero(mask)
+        z = flat[idx].astype(np.float32)
+        if flat.dtype == np.uint16:
+            z *= np.float32(ENCODINGS['16UC1'][1])
+        return idx, z
 
     def project(self, depth: np.ndarray) -> np.ndarray:
         """Points (k x 3, float32, base frame) of the valid pixels of one depth frame.
 
         ``depth`` is the (height x width) array of :func:`depth_image`: uint16 millimetres
-        (16UC1) or float32 metres (32FC1). Eq. (23)-(24): p_r = z_p ray + p_rd.
+        (16UC1) or float32 metres (32FC1). Eq. (23)-(24): p_r = z_p ray + p_rd, with z_p in
+        raw units and the ray per raw unit.
         """
-        idx, z = self.valid_indices(depth)
-        out = np.empty((idx.size, 3), dtype=np.float32)
-        for axis in range(3):
-            col = np.take(self.rays[axis], idx)
-            col *= z
-            col += self.origin[axis]
-            out[:, axis] = col
-        return out
+        mask, flat = self.valid_mask(depth)
+        rays = self._rows[flat.dtype][mask].view(np.float32).reshape(-1, 1, 3)
+        if rays.shape[0] == 0:
+            return np.zeros((0, 3), dtype=np.float32)
+        z = flat[mask].astype(np.float32).reshape(-1, 1)
+        rays = cv2.multiply(rays, cv2.merge([z, z, z]), dst=rays)  # in place
+        return cv2.add(rays, self._origin_scalar, dst=rays).reshape(-1, 3)
 
     def pixel_count(self) -> int:
         return self.shape[0] * self.shape[1]
