@@ -213,12 +213,16 @@ class BodyFilter:
 
     def apply(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
         """Filter a cloud (k x 3, base frame) against the body at its stamp."""
-        pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        pts = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
         n = pts.shape[0]
+        if n == 0:
+            empty = np.zeros(0)
+            return FilterResult(pts, empty, FilterCounts(0, 0, 0, 0, 0, 0))
         lo, hi = geometry.bounds(self.influence_range)
         cols = np.ascontiguousarray(pts.T)
-        inside = np.ones(n, dtype=bool)
-        for axis in range(3):
+        inside = cols[0] >= np.float32(lo[0])
+        inside &= cols[0] <= np.float32(hi[0])
+        for axis in (1, 2):
             c = cols[axis]
             inside &= c >= np.float32(lo[axis])
             inside &= c <= np.float32(hi[axis])

@@ -6,9 +6,12 @@ represented by one of its own points (not a centroid: every output point is a me
 which keeps "this point passed the body test" true of what the controller receives) and
 carries the count of its points.
 
-Grouping is done without a sort: every point writes its index into a table slot derived
-from its cell key (last writer wins) and reads the winner back; points with the same
-winner share its cell. The table is a direct index when the points' bounding box has no
+Grouping is done without a sort. Consecutive points with the same cell key form a run (a
+depth camera's cloud comes in pixel order, and neighbouring pixels of a row mostly share a
+cell: 4-5 per 2 cm cell at 640 x 480 and 2 m), and only the first point of each run goes
+on: it writes its run's index into a table slot derived from its cell key (last writer
+wins) and reads the winner back; runs with the same winner share its cell, whose count is
+the sum of their lengths. The table is a direct index when the points' bounding box has no
 more cells than the table; otherwise keys are hashed into it, and points whose slot was won
 by another cell (a clash) are grouped by ``np.unique`` instead, so the grouping is exact
 either way. The table is allocated once and restored to empty after each call, so memory
@@ -66,19 +69,26 @@ class VoxelGrid:
         if n == 0:
             return Voxels(np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp))
         key, cells = self.keys(cols)
+        starts = np.empty(n, dtype=bool)  # first point of each run of equal keys
+        starts[0] = True
+        np.not_equal(key[1:], key[:-1], out=starts[1:])
+        starts = np.flatnonzero(starts)
+        lengths = np.diff(starts, append=n)
+        key = key[starts]
         hashed = cells > self._mask + 1
         slot = key & self._mask if hashed else key
         table = self._table
-        order = np.arange(n, dtype=np.int32)
+        runs = starts.size
+        order = np.arange(runs, dtype=np.int32)
         table[slot] = order
         owner = table[slot]
-        table[slot] = -1
         if hashed:
             clash = np.flatnonzero(key[owner] != key)
-            if clash.size:  # another cell won these slots: group these points exactly
+            if clash.size:  # another cell won these slots: group these runs exactly
                 _, first, inverse = np.unique(key[clash], return_index=True,
                                               return_inverse=True)
                 owner[clash] = clash[first][inverse]
         reps = np.flatnonzero(owner == order)
-        counts = np.bincount(owner, minlength=n)[reps]
-        return Voxels(reps, counts)
+        table[slot[reps]] = -1  # every written slot holds a representative: now empty again
+        counts = np.bincount(owner, weights=lengths, minlength=runs)[reps]
+        return Voxels(starts[reps], counts.astype(np.intp))

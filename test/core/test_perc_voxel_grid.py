@@ -48,3 +48,18 @@ def test_grid_is_aligned_on_the_base_frame():
     assert sorted(vox2.counts.tolist()) == [1, 2]
     empty = grid.downsample(tuple(np.zeros(0, np.float32) for _ in range(3)))
     assert empty.index.size == 0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([21, 6]))
+def test_runs_of_one_cell_in_pixel_order_are_grouped_exactly(seed, bits):
+    """Consecutive points of one cell (as neighbouring pixels give) form runs, and one cell
+    may have several runs apart (A A B A): every point is still counted in its cell."""
+    rng = np.random.default_rng(seed)
+    runs = int(rng.integers(1, 300))
+    cells = rng.integers(-20, 20, (runs, 3))
+    cells[rng.random(runs) < 0.3] = cells[0]  # the first cell again, in later runs
+    lengths = rng.integers(1, 8, runs)
+    cell_of_point = np.repeat(cells, lengths, axis=0)
+    pts = ((cell_of_point + rng.uniform(0.05, 0.95, cell_of_point.shape)) * 0.02)
+    check(VoxelGrid(0.02, table_bits=bits), pts.astype(np.float32))
