@@ -7,6 +7,7 @@ and extra fields are accepted on input).
 
 from __future__ import annotations
 
+import array
 from collections.abc import Sequence
 
 from builtin_interfaces.msg import Time
@@ -45,13 +46,21 @@ def xyz_to_cloud(points: np.ndarray, frame_id: str, stamp: Time) -> PointCloud2:
     msg.point_step = 12
     msg.row_step = 12 * pts.shape[0]
     msg.is_dense = True
-    msg.data = pts.tobytes()
+    # One copy of the points: array.array('B') filled from the array's buffer. The setter
+    # would copy an array.array once more (and check a bytes object element by element
+    # with ROS_PYTHON_CHECK_FIELDS=1), so the checked field is set directly: it is exactly
+    # what the setter stores, an array.array of type 'B'.
+    data = array.array('B')
+    data.frombytes(memoryview(pts.reshape(-1)).cast('B'))
+    msg._data = data
     return msg
 
 
-def cloud_to_xyz(msg: PointCloud2) -> np.ndarray:
+def cloud_to_xyz(msg: PointCloud2, copy: bool = True) -> np.ndarray:
     """A (k x 3) float32 array of the finite x, y, z of a PointCloud2.
 
+    With ``copy=False`` the array of a dense x y z float32 cloud (point_step 12, the layout
+    this package writes) is a read-only view of the message's buffer, not a copy.
     Raises MessageError for a cloud whose layout does not hold float32 x, y, z.
     """
     if msg.is_bigendian:
@@ -72,11 +81,15 @@ def cloud_to_xyz(msg: PointCloud2) -> np.ndarray:
         raise MessageError(f'data holds {len(msg.data)} bytes, expected {count * step}')
     if count == 0:
         return np.zeros((0, 3), dtype=np.float32)
-    # A view of the message buffer (bytes or array.array), copied once below.
+    # A view of the message buffer (bytes or array.array)
     raw = np.frombuffer(msg.data, dtype=np.uint8, count=count * step).reshape(count, step)
     if offsets == {'x': 0, 'y': 4, 'z': 8}:
         if step == 12:
-            pts = raw.view('<f4').reshape(count, 3).astype(np.float32)
+            pts = raw.view('<f4').reshape(count, 3)
+            if copy:
+                pts = pts.copy()
+            else:
+                pts.flags.writeable = False
         else:
             pts = raw[:, :12].copy().view('<f4').reshape(count, 3)
     else:

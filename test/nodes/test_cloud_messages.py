@@ -1,0 +1,66 @@
+"""PointCloud2 <-> (k x 3) float32 arrays (nodes/_messages.py): what goes in comes out,
+through the middleware's own serialisation too; bad layouts are refused."""
+
+from __future__ import annotations
+
+import array
+
+from builtin_interfaces.msg import Time
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import PointCloud2, PointField
+
+from dia10_avoidance.nodes._messages import MessageError, cloud_to_xyz, xyz_to_cloud
+
+
+@pytest.mark.parametrize('count', [0, 1, 5000])
+def test_a_cloud_survives_serialisation_bit_for_bit(count):
+    pts = np.random.default_rng(count).normal(size=(count, 3)).astype(np.float32)
+    msg = xyz_to_cloud(pts, 'base_link', Time(sec=3, nanosec=7))
+    assert isinstance(msg.data, array.array) and msg.data.typecode == 'B'
+    assert (msg.width, msg.height, msg.point_step, msg.row_step) == (count, 1, 12, 12 * count)
+    back = deserialize_message(serialize_message(msg), PointCloud2)
+    assert back.header.frame_id == 'base_link' and back.header.stamp.nanosec == 7
+    np.testing.assert_array_equal(cloud_to_xyz(back), pts)
+    np.testing.assert_array_equal(cloud_to_xyz(back, copy=False), pts)
+
+
+def test_float64_and_strided_input_is_written_as_float32():
+    pts = np.arange(30, dtype=np.float64).reshape(10, 3)[::2]
+    np.testing.assert_array_equal(cloud_to_xyz(xyz_to_cloud(pts, 'b', Time())),
+                                  pts.astype(np.float32))
+
+
+def test_a_view_is_read_only_and_a_copy_is_independent():
+    pts = np.ones((4, 3), np.float32)
+    msg = xyz_to_cloud(pts, 'b', Time())
+    view = cloud_to_xyz(msg, copy=False)
+    with pytest.raises(ValueError):
+        view[0, 0] = 2.0
+    copied = cloud_to_xyz(msg)
+    copied[0, 0] = 2.0
+    assert cloud_to_xyz(msg)[0, 0] == 1.0
+
+
+def test_rows_with_nan_or_inf_are_left_out():
+    pts = np.arange(15, dtype=np.float32).reshape(5, 3)
+    pts[1, 2] = np.nan
+    pts[3, 0] = -np.inf
+    for copy in (True, False):
+        got = cloud_to_xyz(xyz_to_cloud(pts, 'b', Time()), copy=copy)
+        np.testing.assert_array_equal(got, pts[[0, 2, 4]])
+
+
+def test_other_layouts_are_read_or_refused():
+    msg = PointCloud2(height=1, width=2, point_step=16, row_step=32, is_dense=True)
+    msg.fields = [PointField(name=n, offset=o, datatype=PointField.FLOAT32, count=1)
+                  for n, o in (('z', 0), ('x', 4), ('y', 8))]
+    msg.data = array.array('B', np.array([[3, 1, 2, 9], [6, 4, 5, 9]], '<f4').tobytes())
+    np.testing.assert_array_equal(cloud_to_xyz(msg), [[1, 2, 3], [4, 5, 6]])
+    msg.data = msg.data[:20]
+    with pytest.raises(MessageError, match='data holds'):
+        cloud_to_xyz(msg)
+    msg.fields = msg.fields[:2]
+    with pytest.raises(MessageError, match='lacks x, y, z'):
+        cloud_to_xyz(msg)
