@@ -32,7 +32,6 @@ from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 import numpy as np
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState, PointCloud2
@@ -89,20 +88,17 @@ class CloudFilter(Node):
         self.pub = self.create_publisher(PointCloud2, cfg.points_topic, QoSProfile(depth=5))
         self.marker_pub = self.create_publisher(MarkerArray, cfg.markers_topic, 2)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        # Two executor threads (see main): joint states keep flowing into the buffer while a
-        # cloud is processed; clouds are handled one at a time, in their own group.
-        joints_group = MutuallyExclusiveCallbackGroup()
-        clouds_group = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(JointState, cfg.joint_states_topic, self._on_joints,
-                                 _JOINT_QOS, callback_group=joints_group)
+        # One executor thread: a cloud callback first takes every joint state waiting in the
+        # middleware (_drain_joints), so the buffer is current however long the previous
+        # cloud took, without a second thread contending for the GIL.
+        self.joints_sub = self.create_subscription(JointState, cfg.joint_states_topic,
+                                                   self._on_joints, _JOINT_QOS)
         for source, topic in enumerate(cfg.cloud_topics):
             self.create_subscription(PointCloud2, topic, partial(self._on_cloud, source),
-                                     _CLOUD_QOS, callback_group=clouds_group)
-        self.create_timer(cfg.diagnostics_period, self._publish_diagnostics,
-                          callback_group=joints_group)
+                                     _CLOUD_QOS)
+        self.create_timer(cfg.diagnostics_period, self._publish_diagnostics)
         if cfg.markers_rate > 0:
-            self.create_timer(1.0 / cfg.markers_rate, self._publish_markers,
-                              callback_group=joints_group)
+            self.create_timer(1.0 / cfg.markers_rate, self._publish_markers)
         inputs = ', '.join(self.resolve_topic_name(t) for t in cfg.cloud_topics)
         self.get_logger().info(
             f'{inputs} -> {self.resolve_topic_name(cfg.points_topic)}: {cfg.method} '
@@ -125,6 +121,16 @@ class CloudFilter(Node):
         with self._buffer_lock:
             self.buffer.push(stamp_to_ns(msg.header.stamp), q)
 
+    def _drain_joints(self) -> None:
+        """Take the joint states waiting in the middleware now (before their callbacks)."""
+        sub = self.joints_sub
+        with sub.handle:
+            for _ in range(_JOINT_QOS.depth):
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                if taken is None:
+                    return
+                self._on_joints(taken[0])
+
     def _drop(self, reason: str, text: str) -> None:
         with self._counters_lock:
             self.counters.drop(reason, text)
@@ -140,11 +146,12 @@ class CloudFilter(Node):
                        f'{self.frame_id!r} (no TF lookup is done)')
             return
         try:
-            points = cloud_to_xyz(msg)
+            points = cloud_to_xyz(msg, copy=False)  # a view: the filter only reads it
         except MessageError as exc:
             self._drop('malformed', str(exc))
             return
         stamp = stamp_to_ns(msg.header.stamp)
+        self._drain_joints()
         with self._buffer_lock:
             found = self.buffer.lookup(stamp)
             newest = self.buffer.newest_stamp
@@ -227,7 +234,7 @@ class CloudFilter(Node):
 
 
 def main(args=None) -> int:
-    return run(CloudFilter, args, threads=2)
+    return run(CloudFilter, args)
 
 
 if __name__ == '__main__':
