@@ -24,6 +24,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
+from dia10_avoidance.nodes._fastdds import large_data_env
 from dia10_avoidance.tools._ros_domain import claim_domain as _claim_domain
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -74,6 +75,7 @@ class RosHarness:
     def __init__(self, tmp_path: Path) -> None:
         self.tmp_path = tmp_path
         self.domain, self._lock = _claim_domain()
+        large_data_env(os.environ)  # this process's participant too (before rclpy.init)
         self.env = dict(os.environ)
         self.env.update({'ROS_DOMAIN_ID': str(self.domain),
                          'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',

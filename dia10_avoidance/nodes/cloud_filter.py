@@ -25,6 +25,7 @@ cloud, a cloud in another frame, no joint state near the stamp, bad joint states
 from __future__ import annotations
 
 from functools import partial
+import os
 import threading
 import time
 
@@ -45,6 +46,7 @@ from ..core.joint_buffer import NS, JointBuffer
 from ..core.kinematics import RobotModel
 from ..core.perception_config import CloudFilterConfig
 from . import _blas_threads
+from ._fastdds import large_data_env
 from ._messages import (
     JointPicker,
     MessageError,
@@ -234,6 +236,7 @@ class CloudFilter(Node):
 
 
 def main(args=None) -> int:
+    large_data_env(os.environ)  # before rclpy.init: large messages over shared memory
     return run(CloudFilter, args)
 
 

@@ -24,6 +24,7 @@ override, no camera_info yet) is dropped with a throttled error and counted on
 
 from __future__ import annotations
 
+import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -43,6 +44,7 @@ from ..core.frame_counters import FrameCounters
 from ..core.kinematics import quaternion_to_matrix, rpy_to_matrix
 from ..core.perception_config import DepthIngestConfig
 from . import _blas_threads
+from ._fastdds import large_data_env
 from ._messages import xyz_to_cloud
 from ._params import declare_config
 from ._runner import run
@@ -149,6 +151,7 @@ class DepthIngest(Node):
 
 
 def main(args=None) -> int:
+    large_data_env(os.environ)  # before rclpy.init: large messages over shared memory
     return run(DepthIngest, args)
 
 

@@ -26,6 +26,7 @@ import argparse
 import math
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -42,6 +43,8 @@ from ..core.kinematics import RobotModel, rpy_to_matrix
 from ..core.resources import resolve
 from ..core.robot_config import DIA10_JOINTS
 from ..nodes import _blas_threads
+from ..nodes._fastdds import PROFILE as FASTDDS_PROFILE
+from ..nodes._fastdds import PROFILE_VARIABLES, SWITCH, large_data_env
 from ..sim.depth_render import DepthCamera, robot_primitives, room, standing_person
 from ..sim.kinect import KinectNoise
 from ._ros_domain import claim_domain as _claim_domain
@@ -66,10 +69,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default='320x240', help='image size for the memory run')
     parser.add_argument('--method', choices=('spheres', 'capsules'), default=None,
                         help='override cloud_filter.method of the profile')
-    parser.add_argument('--shm-segment-mb', type=int, default=64,
-                        help='Fast DDS shared-memory segment for the node run (default 64 MB; '
-                        'the middleware default, 0.5 MB, makes every message larger than '
-                        'that go over fragmented UDP); 0 keeps the middleware defaults')
+    parser.add_argument('--shm-segment-mb', type=int, default=None,
+                        help='Fast DDS shared-memory segment for the node run, MB (default: '
+                        'the package profile config/fastdds_large_data.xml, 64 MB, which the '
+                        'nodes load themselves; 0: the middleware defaults, a 0.5 MB segment, '
+                        'so every larger message goes over fragmented UDP)')
 
 
 # realistic frames -------------------------------------------------------------------------
@@ -200,34 +204,6 @@ def memory_growth(profile, robot, q, method: str, frames: int, resolution: str) 
 
 
 # 2. latency through the real nodes --------------------------------------------------------
-FASTDDS_SHM_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
-<!-- Fast DDS: a shared-memory segment large enough for 640 x 480 depth images (0.6 MB) and
-     raw clouds (up to 3.7 MB); UDPv4 stays for discovery. See docs/perception.md. -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <transport_descriptors>
-    <transport_descriptor>
-      <transport_id>shm_large</transport_id>
-      <type>SHM</type>
-      <segment_size>{segment}</segment_size>
-    </transport_descriptor>
-    <transport_descriptor>
-      <transport_id>udp</transport_id>
-      <type>UDPv4</type>
-    </transport_descriptor>
-  </transport_descriptors>
-  <participant profile_name="dia10_large_shm" is_default_profile="true">
-    <rtps>
-      <userTransports>
-        <transport_id>shm_large</transport_id>
-        <transport_id>udp</transport_id>
-      </userTransports>
-      <useBuiltinTransports>false</useBuiltinTransports>
-    </rtps>
-  </participant>
-</profiles>
-"""
-
-
 def node_latency(profile_path: Path, robot, q, args) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
@@ -258,13 +234,21 @@ def node_latency(profile_path: Path, robot, q, args) -> dict:
                PYTHONUNBUFFERED='1')
     env.pop('ROS_STATIC_PEERS', None)
     logs = Path(tempfile.mkdtemp(prefix='dia10_bench_perception_'))
-    saved_profiles = os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')
-    if args.shm_segment_mb > 0:
+    saved = {k: os.environ.get(k) for k in (*PROFILE_VARIABLES, SWITCH)}
+    # default: the package's profile, which the nodes would load themselves anyway
+    if args.shm_segment_mb is not None and args.shm_segment_mb > 0:
         xml = logs / 'fastdds_shm.xml'
-        xml.write_text(FASTDDS_SHM_PROFILE.format(segment=args.shm_segment_mb << 20))
-        # this process's participant is created by rclpy.init below, so it reads it too
-        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = \
-            str(xml)
+        xml.write_text(re.sub(r'<segment_size>\d+</segment_size>',
+                              f'<segment_size>{args.shm_segment_mb << 20}</segment_size>',
+                              resolve(FASTDDS_PROFILE).read_text()))
+        os.environ[PROFILE_VARIABLES[0]] = str(xml)
+    elif args.shm_segment_mb == 0:
+        os.environ[SWITCH] = 'none'
+    # this process's participant is created by rclpy.init below, so it reads it too
+    profile_file = large_data_env(os.environ)
+    for k in (*PROFILE_VARIABLES, SWITCH):
+        if k in os.environ:
+            env[k] = os.environ[k]
     procs = {}
     for name in ('depth_ingest', 'cloud_filter'):
         log = open(logs / f'{name}.log', 'wb')  # noqa: SIM115 closed below
@@ -349,7 +333,7 @@ def node_latency(profile_path: Path, robot, q, args) -> dict:
         frames = len(sent[:args.latency_frames])
         result = dict(_percentiles(lat), frames=frames, resolution=args.latency_resolution,
                       rate_hz=args.rate, dropped_frames=frames - len(lat),
-                      shm_segment_mb=args.shm_segment_mb,
+                      shm_segment_mb=args.shm_segment_mb, fastdds_profile=profile_file,
                       node_rss_growth_mb={k: round(rss1[k] - rss0[k], 2) for k in rss0},
                       nodes={name: {key: counts1.get(name, {}).get(key, 0)
                                     - counts0.get(name, {}).get(key, 0)
@@ -365,10 +349,11 @@ def node_latency(profile_path: Path, robot, q, args) -> dict:
     finally:
         loop.stop()
         joints_loop.stop()
-        if saved_profiles is None:
-            os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
-        else:
-            os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = saved_profiles
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
         for proc, _ in procs.values():
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)

@@ -37,6 +37,7 @@ from ..core.bringup_config import BringupConfig, NodeLaunch
 from ..core.config import load_profile
 from ..core.params import ConfigError
 from ..core.resources import resolve, share_dir
+from ..nodes._fastdds import large_data_env
 
 PACKAGE = 'dia10_avoidance'
 EXIT_FAILED = 1
@@ -100,6 +101,7 @@ class Child:
         env = dict(os.environ)
         env.setdefault('PYTHONUNBUFFERED', '1')
         env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
+        large_data_env(env)  # Fast DDS profile for large messages (nodes/_fastdds.py)
         self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, env=env, start_new_session=True)
         tag = f'[{self.name}]'.ljust(width + 2)
