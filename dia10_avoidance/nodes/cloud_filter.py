@@ -59,7 +59,9 @@ from ._params import declare_config
 from ._runner import run
 
 REASONS = ('malformed', 'frame', 'no_joint_state')
-_CLOUD_QOS = QoSProfile(depth=2, reliability=ReliabilityPolicy.BEST_EFFORT)
+# keep-last 5: a stall of up to ~4 frame periods (30 Hz) is absorbed instead of dropping
+# frames; under sustained overload the oldest are dropped
+_CLOUD_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
 _JOINT_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
