@@ -170,13 +170,7 @@ class DepthProjector:
         # ray = R_rd [x/z, y/z, 1]: three flat float32 arrays, one per base axis.
         self.rays = tuple(np.ascontiguousarray(r, dtype=np.float32) for r in rays)
         self.origin = origin.astype(np.float32)
-        # the same rays interleaved (one 12-byte row per pixel) per raw depth unit: metres
-        # for 32FC1, millimetres for 16UC1 (ray / 1000, so z_p needs no conversion)
-        self._rows = {}
-        for dtype, (_, scale) in ((np.dtype('float32'), ENCODINGS['32FC1']),
-                                  (np.dtype('uint16'), ENCODINGS['16UC1'])):
-            rows = np.stack([r * scale for r in rays], axis=1).astype(np.float32)
-            self._rows[dtype] = rows.view(_ROW).reshape(-1)
+        self._rows: dict[np.dtype, np.ndarray] = {}  # see _ray_rows
         self._origin_scalar = (*(float(v) for v in self.origin), 0.0)
         z_lo = np.full(rays[0].shape, self.min_range)
         z_hi = np.full(rays[0].shape, self.max_range)
@@ -243,6 +237,18 @@ class DepthProjector:
             z *= np.float32(ENCODINGS['16UC1'][1])
         return idx, z
 
+    def _ray_rows(self, dtype: np.dtype) -> np.ndarray:
+        """The rays interleaved, one 12-byte x y z row per pixel, per raw depth unit of
+        ``dtype``: per metre for 32FC1, per millimetre for 16UC1 (so z_p needs no
+        conversion). Built on the first frame of each encoding."""
+        rows = self._rows.get(dtype)
+        if rows is None:
+            scale = ENCODINGS['16UC1' if dtype == np.uint16 else '32FC1'][1]
+            rows = np.stack([r.astype(np.float64) * scale for r in self.rays], axis=1)
+            rows = rows.astype(np.float32)
+            rows = self._rows[dtype] = rows.view(_ROW).reshape(-1)
+        return rows
+
     def project(self, depth: np.ndarray) -> np.ndarray:
         """Points (k x 3, float32, base frame) of the valid pixels of one depth frame.
 
@@ -251,7 +257,7 @@ class DepthProjector:
         raw units and the ray per raw unit.
         """
         mask, flat = self.valid_mask(depth)
-        rays = self._rows[flat.dtype][mask].view(np.float32).reshape(-1, 1, 3)
+        rays = self._ray_rows(flat.dtype)[mask].view(np.float32).reshape(-1, 1, 3)
         if rays.shape[0] == 0:
             return np.zeros((0, 3), dtype=np.float32)
         z = flat[mask].astype(np.float32).reshape(-1, 1)
