@@ -101,7 +101,9 @@ class BodyGeometry:
 
         For spheres both tests are |p - c_k|^2 <= T_k for some k, i.e.
         min_k([p, 1] . [-2 c_k, |c_k|^2 - T_k]) + |p|^2 <= 0: one 4 x 2k matrix product and
-        a minimum per point, no square root; eta' is then computed for the kept points only.
+        a minimum per point, no square root. For the points between the two, eta' =
+        min_k(|p - c_k| - r_k) comes from the same product (its body half + |p|^2 + r_k^2 is
+        |p - c_k|^2), in float32 in coordinates centred on the body, as :meth:`distance`.
         """
         p = np.asarray(points).reshape(-1, 3)
         m = p.shape[0]
@@ -119,8 +121,11 @@ class BodyGeometry:
         w[:k, :3] = w[k:, :3] = -2.0 * c
         w[:k, 3] = cc - self.radii**2
         w[k:, 3] = cc - (self.radii + influence) ** 2
+        r2 = (self.radii**2).astype(np.float32)[:, None]
+        radii = self.radii.astype(np.float32)[:, None]
         body = np.empty(m, dtype=bool)
-        reach = np.empty(m, dtype=bool)
+        near = np.zeros(m, dtype=bool)
+        etas = []
         centre32 = centre.astype(np.float32)
         for s in range(0, m, _CHUNK):
             x = np.empty((min(_CHUNK, m - s), 4), dtype=np.float32)
@@ -128,15 +133,22 @@ class BodyGeometry:
             x[:, 3] = 1.0
             xx = np.einsum('mj,mj->m', x[:, :3], x[:, :3])
             q = w @ x.T  # (2k, chunk)
-            body[s:s + _CHUNK] = q[:k].min(axis=0) + xx <= 0.0
-            reach[s:s + _CHUNK] = q[k:].min(axis=0) + xx <= 0.0
-        near = reach & ~body
-        eta = self.distance(p[near])
-        # float32 rounding at either boundary: the exact distance has the last word
-        body[np.flatnonzero(near)[eta <= 0.0]] = True
-        keep = (eta > 0.0) & (eta <= influence)
-        near[np.flatnonzero(near)[~keep]] = False
-        return body, near, eta[keep]
+            inside = q[:k].min(axis=0) + xx <= 0.0
+            reach = np.flatnonzero((q[k:].min(axis=0) + xx <= 0.0) & ~inside)
+            d = q[:k, reach]  # -> |p - c_k| - r_k for the points in reach
+            d += r2
+            d += xx[reach]
+            np.maximum(d, 0.0, out=d)
+            np.sqrt(d, out=d)
+            d -= radii
+            eta = d.min(axis=0) if reach.size else np.zeros(0, dtype=np.float32)
+            # float32 rounding at either boundary: the distance has the last word
+            inside[reach[eta <= 0.0]] = True
+            keep = (eta > 0.0) & (eta <= influence)
+            body[s:s + _CHUNK] = inside
+            near[s + reach[keep]] = True
+            etas.append(eta[keep])
+        return body, near, np.concatenate(etas).astype(np.float64)
 
     def bounds(self, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned box holding every element grown by ``margin`` (m)."""
