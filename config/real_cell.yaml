@@ -64,7 +64,7 @@ controller:
       enabled: true              # measure T_r, T_s and S_s on your robot and set them
     goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1
     goal_orientation: [0.0, 0.0, 0.0, 1.0]
-    realtime_priority: 0         # e.g. 80 with rtprio granted (limits.conf)
+    realtime_priority: 50        # SCHED_FIFO for the loop (callbacks at 49); grant rtprio (limits.conf)
 
 hsc_bridge:
   ros__parameters:

@@ -14,7 +14,7 @@ feeder process publishing --loop-points points at 30 Hz. ``loaded``: the same wi
 --load-processes busy processes. Loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on
 a private ROS_DOMAIN_ID.
 
-Scheduling: the node's ``realtime_priority`` (the profile's, or --realtime-priority) applies
+Scheduling: the node's ``realtime_priority`` (--realtime-priority, default 50) applies
 to the loop runs (SCHED_FIFO for the control thread, one below for its callbacks) and to the
 compute sweep's thread, as the loop runs; ``scheduling`` and ``compute_scheduling`` in the
 JSON say what the system granted. cloud_handover_ms: from a cloud's callback to its obstacle
@@ -58,10 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--load-processes', type=int, default=os.cpu_count() or 2,
                         help='busy processes of the loaded run (default: one per CPU)')
     parser.add_argument('--no-loaded', action='store_true', help='skip the loaded run')
-    parser.add_argument('--realtime-priority', type=int, default=None,
+    parser.add_argument('--realtime-priority', type=int, default=50,
                         help="the node's realtime_priority parameter for the loop runs "
                         '(SCHED_FIFO priority of its control thread, its callbacks one '
-                        "below; 0: normal scheduling; default: the profile's value)")
+                        'below; default 50, as config/real_cell.yaml asks on a robot PC; '
+                        "0: normal scheduling; -1: the profile's value). Where the system "
+                        'refuses it the runs go on with normal scheduling and the JSON says so')
     parser.add_argument('--no-compute', action='store_true',
                         help='skip the compute sweep (loop timing only)')
 
@@ -279,6 +281,8 @@ def run(args: argparse.Namespace) -> dict:
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env = dict(os.environ)
     ros_args = ['bench', '--ros-args', '--params-file', profile_path]
+    if args.realtime_priority < 0:
+        args.realtime_priority = None
     priority = (profile['controller'].realtime_priority if args.realtime_priority is None
                 else args.realtime_priority)
     if args.realtime_priority is not None:
