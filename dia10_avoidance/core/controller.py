@@ -317,13 +317,6 @@ class ReactiveController:
 
         # 3. kinematics
         frame = self.points.evaluate(q)
-        if self._restart:
-            self.reference.restart(frame.tool_position, frame.tool_rotation, self._tau)
-            self._restart = False
-            if self.yielding is not None:
-                self.yielding.reset()
-            if self._rate is not None:
-                self._rate.reset()
 
         # 4. obstacles, and speed and separation monitoring
         links = None
@@ -355,7 +348,14 @@ class ReactiveController:
                 flags |= StatusFlags.SPEED_REDUCED
                 speed = min(speed, monitor.scale)
 
-        # 5. reference
+        # 5. reference (restarted from the measured pose after any stop; not while stopped)
+        if self._restart:
+            self.reference.restart(frame.tool_position, frame.tool_rotation, self._tau)
+            self._restart = False
+            if self.yielding is not None:
+                self.yielding.reset()
+            if self._rate is not None:
+                self._rate.reset()
         self._tau += speed * dt
         ref = self.reference.sample(self._tau)
         e_p = position_error(ref.position, frame.tool_position)
