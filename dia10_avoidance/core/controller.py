@@ -150,8 +150,10 @@ class ReactiveController:
         self._stop_rotation: np.ndarray | None = None  # held during an evasive stop
         # the robot points the monitor watches: sphere indices, their unit vectors toward
         # the nearest obstacle point, the tool's (None: no obstacle near the tool)
-        self._monitored: tuple[np.ndarray, np.ndarray, np.ndarray | None] = (
-            np.zeros(0, dtype=int), np.zeros((0, 3)), None)
+        # and the surface gaps of those spheres and of the tool (m)
+        self._monitored: tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray,
+                               float] = (np.zeros(0, dtype=int), np.zeros((0, 3)), None,
+                                         np.zeros(0), math.inf)
         self.yielding = (YieldingOffset(cfg.ee_yield.return_rate, cfg.ee_yield.max_offset)
                          if cfg.ee_yield.enabled else None)
         self._u_prev = np.zeros(self.n)
@@ -306,6 +308,7 @@ class ReactiveController:
             else:
                 speed = min(1.0, cfg.safety.reduced_tool_speed / cfg.limits.max_tool_speed)
 
+        box_speed = speed  # the joint velocity box follows the stale-data speed only
         # 2. paused, halted, stopped: ramp to rest
         if self._halted or self._paused or stop_for_stale:
             u = ramp_to_zero(self._u_prev, theta_c, self.period, self.limits)
@@ -346,7 +349,7 @@ class ReactiveController:
             self._stop_rotation = None
             if monitor.scale < 1.0:
                 flags |= StatusFlags.SPEED_REDUCED
-                speed = min(speed, monitor.scale)
+                speed = min(speed, monitor.scale)  # the reference and the tool limits
 
         # 5. reference (restarted from the measured pose after any stop; not while stopped)
         if self._restart:
@@ -384,7 +387,10 @@ class ReactiveController:
         v_c = np.concatenate([v_p, v_o])
 
         # 7-8. weighted, damped pseudo-inverse, the null-space term, the limits
-        limited, pinv, u_task, u_null, flags = self._solve(frame, theta_c, v_c, links, speed,
+        # The joint velocity box scales with stale data only: the monitor's scale acts on
+        # the reference and the tool speed limits above, so its changes (it falls at once,
+        # S7) still pass through the acceleration limit.
+        limited, pinv, u_task, u_null, flags = self._solve(frame, theta_c, v_c, links, box_speed,
                                                            flags)
         return ControlOutput(t, limited.u.copy(), status_of(flags), flags, reason, frame, ref,
                              e_p, e_o, v_c, u_task, u_null, links, ee, pinv.sigma_min,
@@ -450,70 +456,68 @@ class ReactiveController:
 
         ``ssm.evade_in_stop`` false: the whole command ramps to rest within the acceleration
         limit (the standard's protective stop). True (beyond ISO/TS 15066, which only asks
-        that the robot not move toward the person): the task's attraction is dropped and the
-        arm ramps toward the avoidance motion alone, v_c = [f_r; K_o e_o] (the tool goes
-        where eq. 21 (or the escape law) pushes it, holding the orientation it had when the
-        stop began) plus the null-space link repulsion, scaled so that no monitored point
-        moves toward its nearest obstacle point faster than ``ssm.evade_toward_speed``.
+        that the robot not move toward the person): the arm ramps toward the evasion of
+        :meth:`_evasion` instead, every monitored point within ``ssm.evade_range`` of an
+        obstacle moving straight away from it, scaled so that no monitored point moves
+        toward its nearest obstacle point faster than ``ssm.evade_toward_speed``.
         """
         cfg = self.cfg
         flags |= StatusFlags.PROTECTIVE_STOP
         self._restart = True
         reason = reason or (f'protective stop: separation {monitor.separation:.3f} m '
                             f'<= S_p {monitor.protective_distance:.3f} m')
-        f_r = None if ee is None or not ee.active else ee.f_r
-        escaped = None
-        if self._rate is not None:
-            f_r, escaped = self._escape(f_r, obstacles, frame, t)
-        pushed = f_r is not None or (links is not None and links.active)
-        if not cfg.ssm.evade_in_stop or not pushed:
+        u = None
+        if cfg.ssm.evade_in_stop:
+            if self._stop_rotation is None:
+                self._stop_rotation = frame.tool_rotation.copy()
+            e_o = orientation_error(self._stop_rotation, frame.tool_rotation)
+            u = self._evasion(frame, theta_c, e_o)
+        if u is None:
             self._stop_rotation = None
             u = ramp_to_zero(self._u_prev, theta_c, self.period, self.limits)
             self._set_previous(u)
             return ControlOutput(t, u, status_of(flags), flags, reason, frame, links=links,
-                                 ee=ee, ssm=monitor, escape=escaped)
-        if self._stop_rotation is None:
-            self._stop_rotation = frame.tool_rotation.copy()
-        e_o = orientation_error(self._stop_rotation, frame.tool_rotation)
-        v_p = np.zeros(3) if f_r is None else clamp_norm(f_r, cfg.limits.max_tool_speed)[0]
-        v_o, _ = clamp_norm(cfg.ko * e_o, cfg.limits.max_tool_angular_speed)
-        v_c = np.concatenate([v_p, v_o])
-        u = self._evasion(frame, theta_c, v_c, links)
+                                 ee=ee, ssm=monitor)
         fastest = self._toward_speed(frame, u)
         if fastest > cfg.ssm.evade_toward_speed:
             u = u * (cfg.ssm.evade_toward_speed / fastest)
         limited, flags = self._limit(u, np.zeros(self.n), theta_c, 1.0, flags)
         return ControlOutput(t, limited.u.copy(), status_of(flags), flags,
-                             reason + ' (evading)', frame, None, _nan3(), e_o, v_c, u, None,
-                             links, ee, speed_scale=0.0, limited=limited, ssm=monitor,
-                             escape=escaped)
+                             reason + ' (evading)', frame, None, _nan3(), e_o, None, u, None,
+                             links, ee, speed_scale=0.0, limited=limited, ssm=monitor)
 
-    def _evasion(self, frame: ControlFrame, theta_c: np.ndarray, v_c: np.ndarray,
-                 links: LinkRepulsion | None) -> np.ndarray:
-        """The evasive stop's joint velocity. With no task to keep, every point the fields
-        reach is pushed away directly instead of through the null space: the rows
+    def _evasion(self, frame: ControlFrame, theta_c: np.ndarray,
+                 e_o: np.ndarray) -> np.ndarray | None:
+        """The evasive stop's joint velocity, None when no monitored point is within
+        ``ssm.evade_range`` R of an obstacle. With no task to keep, each monitored point i
+        (control sphere surface or tool) at gap d_i from its nearest obstacle point moves
+        straight away from it with eq. (19)'s profile over the longer range R:
 
-            J_p u = f_r (the tool, eq. 21),   w_o J_o u = w_o K_o e_o,
-            grad eta_i . u = v_max / (1 + exp((eta_i (2 / eta_lim) - 1) b))   (eq. 19's
-            profile for each active link pair, grad eta_i = J_c^T n_i, n_i away from the
-            obstacle point)
+            n_i . J_i u = V / (1 + exp((d_i (2 / R) - 1) b)),    V = ``ssm.evade_speed``,
+            w_o J_o u = w_o K_o e_o   (hold the orientation of the stop's start, w_o = 0.3)
 
-        are solved by weighted damped least squares, u = W^-1 A^T (A W^-1 A^T + l^2 I)^-1 b
-        (W of eq. 8-9, l = singularity.damping), so the joints near their limits move
-        least. w_o = 0.3: the orientation gives before a link does.
+        (n_i away from the obstacle point, J_i the point Jacobian, so n_i . J_i = grad
+        eta_i). The rows are solved by weighted damped least squares,
+        u = W^-1 A^T (A W^-1 A^T + l^2 I)^-1 b (W of eq. 8-9, l = singularity.damping), so the
+        joints near their limits move least and the orientation gives before a point does.
+        The longer range makes room before a reaching hand arrives: within R the arm keeps
+        backing off while anyone stays that close.
         """
         cfg = self.cfg
-        rows = [frame.jacobian[:3], 0.3 * frame.jacobian[3:]]
-        rhs = [v_c[:3], 0.3 * v_c[3:]]
-        if links is not None and links.active:
-            away = frame.centres[links.spheres] - links.points
-            norm = np.linalg.norm(away, axis=1)
-            ok = norm > 1e-9
-            if ok.any():
-                normals = away[ok] / norm[ok, None]
-                rows.append(frame.distance_gradients(links.spheres[ok], normals))
-                x = (np.maximum(links.eta[ok], 0.0) * (2.0 / cfg.link_eta_lim) - 1.0) * cfg.ee_b
-                rhs.append(cfg.ee_v_max / (1.0 + np.exp(np.minimum(x, 50.0))))
+        spheres, normals, tool_normal, gaps, tool_gap = self._monitored
+        reach = cfg.ssm.evade_range
+        rows = [0.3 * frame.jacobian[3:]]
+        rhs = [0.3 * np.clip(cfg.ko * e_o, -cfg.limits.max_tool_angular_speed,
+                             cfg.limits.max_tool_angular_speed)]
+        near = gaps <= reach
+        if near.any():
+            rows.append(frame.distance_gradients(spheres[near], -normals[near]))
+            rhs.append(self._evade_profile(gaps[near]))
+        if tool_normal is not None and tool_gap <= reach:
+            rows.append(((-tool_normal) @ frame.jacobian[:3])[None, :])
+            rhs.append(self._evade_profile(np.array([tool_gap])))
+        if len(rows) == 1:
+            return None
         a = np.vstack(rows)
         b = np.concatenate(rhs)
         w_inv = 1.0 / self._weights(theta_c)
@@ -521,10 +525,16 @@ class ReactiveController:
         gram = aw @ a.T + cfg.singularity.damping ** 2 * np.eye(a.shape[0])
         return aw.T @ np.linalg.solve(gram, b)
 
+    def _evade_profile(self, gaps: np.ndarray) -> np.ndarray:
+        """Eq. (19)'s sigmoid over ``ssm.evade_range`` with speed ``ssm.evade_speed``, m/s."""
+        cfg = self.cfg
+        x = (np.maximum(gaps, 0.0) * (2.0 / cfg.ssm.evade_range) - 1.0) * cfg.ee_b
+        return cfg.ssm.evade_speed / (1.0 + np.exp(np.minimum(x, 50.0)))
+
     def _toward_speed(self, frame: ControlFrame, u: np.ndarray) -> float:
         """Largest speed (m/s) of a monitored robot point toward its nearest obstacle point
         under the joint velocity u (0 when none is monitored)."""
-        spheres, normals, tool_normal = self._monitored
+        spheres, normals, tool_normal = self._monitored[:3]
         speeds = [0.0]
         if len(spheres):
             speeds.append(float((frame.distance_gradients(spheres, normals) @ u).max()))
@@ -540,7 +550,8 @@ class ReactiveController:
         the robot's speed toward the obstacles, max_i n_i . c_i_dot with c_i_dot = J_c,i u of
         the previous command (the tool: J_p u)."""
         if dist is None or not np.isfinite(dist).any():
-            self._monitored = (np.zeros(0, dtype=int), np.zeros((0, 3)), None)
+            self._monitored = (np.zeros(0, dtype=int), np.zeros((0, 3)), None, np.zeros(0),
+                               math.inf)
             return self.ssm.step(t, math.inf, 0.0, 0.0)
         radii = np.append(self.points.radii, 0.0)  # the last row is the tool point
         k_near = np.argmin(dist, axis=1)
@@ -557,7 +568,8 @@ class ReactiveController:
         separation = float(max(gaps[i], 0.0)) if gaps[i] > 0.0 else float(gaps[i])
         robot_point = centres[i] + radii[i] * normals[i]
         spheres = np.flatnonzero(seen[:-1])
-        self._monitored = (spheres, normals[spheres], normals[-1] if seen[-1] else None)
+        self._monitored = (spheres, normals[spheres], normals[-1] if seen[-1] else None,
+                           gaps[spheres], float(gaps[-1]))
         robot_speed = self._toward_speed(frame, self._u_prev)
         return self.ssm.step(t, separation, self._person_speed(obstacles, near[i, k_near[i]],
                                                                robot_point), robot_speed)

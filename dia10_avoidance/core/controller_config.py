@@ -167,10 +167,16 @@ class ControllerSsmConfig(SsmConfig):
     enabled: bool = param(False, 'scale the command down as the separation approaches S_p '
                           'and stop below it (S1-S8); needs the obstacle tracker')
     evade_in_stop: bool = param(
-        True, 'in a protective stop the task stops but the avoidance goes on (the tool '
-        'yields to eq. 21, the links to eq. 17), never moving toward an obstacle faster than '
-        'evade_toward_speed; false: the whole command ramps to rest (ISO/TS 15066 as '
+        True, 'in a protective stop the task stops and every point near an obstacle backs '
+        'away from it (evade_range, evade_speed), never moving toward an obstacle faster '
+        'than evade_toward_speed; false: the whole command ramps to rest (ISO/TS 15066 as '
         'written, a person reaching into the stopped arm then touches it)')
+    evade_range: float = param(
+        1.0, 'in an evasive stop every monitored point closer than this to an obstacle moves '
+        'away from it (eq. 19 profile over this range)', low=0.05, high=5.0, unit='m')
+    evade_speed: float = param(
+        0.5, 'in an evasive stop, the speed of a point at the obstacle (eq. 19 v_max)',
+        low=0.0, high=2.0, unit='m/s')
     evade_toward_speed: float = param(
         0.02, 'in an evasive stop no monitored robot point moves toward its nearest obstacle '
         'point faster than this', low=0.0, high=0.5, unit='m/s')

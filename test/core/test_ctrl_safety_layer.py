@@ -122,8 +122,8 @@ def test_a_person_close_to_the_tool_makes_a_protective_stop_then_resume(robot, p
 
 
 def test_in_an_evasive_stop_the_arm_gives_way_and_never_moves_toward_the_hand(robot, profile):
-    """evade_in_stop (the default): the task stops, the avoidance goes on. A hand that
-    comes to 0.1 m from the tool: the tool yields to eq. (21), the separation grows, no
+    """evade_in_stop (the default): the task stops, every point near the hand backs away.
+    A hand that comes to 0.1 m from the tool: the arm gives way, the separation grows, no
     monitored point moves toward the hand faster than evade_toward_speed (plus what the
     acceleration limit needs to brake the task motion), and the command stays within the
     acceleration limit. When the hand leaves the arm resumes and goes back to its goal."""
@@ -154,8 +154,10 @@ def test_in_an_evasive_stop_the_arm_gives_way_and_never_moves_toward_the_hand(ro
     # cycle's nearest points: a 50 % allowance.
     for o in stops[100:]:
         assert ctrl._toward_speed(o.frame, o.u) <= 1.5 * ctrl.cfg.ssm.evade_toward_speed
+    # the whole arm backed off (ssm.evade_range 1 m): the way back takes a few seconds
+    assert np.linalg.norm(tool_now - tool0) > 0.1
     state['hand'] = None
-    outs = sim.run(5.0)
+    outs = sim.run(9.0)
     assert outs[-1].ssm.state is SsmState.CLEAR
     np.testing.assert_allclose(tool_of(sim), tool0, atol=2e-3)
 
