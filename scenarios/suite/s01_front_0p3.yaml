@@ -1,0 +1,38 @@
+# Suite scenario s01 (docs/evaluation.md): approach from the FRONT at 0.3 m/s.
+# Tests: how the avoidance copes with the walking speed when the person comes straight at the
+# tool from the camera's side (the speed sweep s01-s05 differs only in speed, acceleration and
+# timing). The person walks in along -x beside the Kinect (y = 0.5 m), decelerating at
+# 0.8 m/s^2; the Kinect sees nothing nearer than 0.8 m, so the person appears at x = 1.45 m.
+# They stop with the torso 0.085 m from the tool (if the arm did not move), reach for the
+# tool with the right hand (touching it when the arm stays), withdraw and walk back out.
+# Approach speed: 0.3 m/s (walking). Without avoidance: the hand touches the tool.
+name: suite_front_0p3
+description: >
+  A person walks up to the tool from the front at 0.3 m/s, reaches for it with the right
+  hand, withdraws and walks back out.
+duration: 20.0
+seed: 101
+profile: package://dia10_avoidance/config/dia10.yaml
+task:
+  mode: regulation
+  position: [0.816, 0.656, 1.337]
+  orientation: [0.0, 0.0, 0.0, 1.0]
+avoidance: {links: true, end_effector: true}
+people:
+  - name: visitor
+    start_time: 0.5
+    speed: 0.3
+    acceleration: 0.8
+    face: [0.816, 0.656]
+    path:
+      - {x: 2.6, y: 0.5}
+      - {x: 1.05, y: 0.5, pause: 3.3}
+      - {x: 2.6, y: 0.5}
+    reach:
+      - {arm: right, start: 6.442, ramp: 0.6, duration: 1.2, target: [0.816, 0.656, 1.337]}
+cameras:
+  - {name: kinect, width: 320, rate: 30.0, position: [2.25, 0.0, 0.96],
+     rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]}
+room: {floor: true, back_wall: true, back_wall_x: -1.5}
+pipeline: {latency: -1.0}
+metrics: {settle_position: 0.005, settle_orientation: 0.01, leave_clearance: 0.6}

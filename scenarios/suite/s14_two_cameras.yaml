@@ -1,0 +1,43 @@
+# Suite scenario s14 (docs/evaluation.md): TWO CAMERAS, the person of s13.
+#
+# Tests: a person the Kinect cannot see where it matters: the person walks in along -y behind
+# the robot (x = -0.5 m, seen while walking), stops in the shadow of the robot's torso and
+# left shoulder as seen from the Kinect (2.75 m in front), and reaches over the left shoulder
+# for the top of links 1-2 (0.25, 0.12, 1.32): the hand and forearm are behind the arm, and
+# what is close to the arm is removed by the body filter. Withdraws, walks back out.
+# Approach speed: 0.5 m/s. Without avoidance: the hand touches the shoulder links.
+# A second Kinect on the robot's left (0, 2.3, 1.5) m, looking along -y, sees behind the
+# robot; the two clouds are fused (cloud_filter's fusion, docs/perception.md).
+name: suite_two_cameras
+description: >
+  The hidden person of s13 with a second Kinect on the robot's left that sees behind the
+  robot.
+duration: 16.0
+seed: 114
+profile: package://dia10_avoidance/config/dia10.yaml
+task:
+  mode: regulation
+  position: [0.816, 0.656, 1.337]
+  orientation: [0.0, 0.0, 0.0, 1.0]
+avoidance: {links: true, end_effector: true}
+people:
+  - name: technician
+    start_time: 0.5
+    speed: 0.5
+    acceleration: 1.0
+    face: [0.25, 0.12]
+    path:
+      - {x: -0.55, y: 2.0}
+      - {x: -0.5, y: 0.15, pause: 4.0}
+      - {x: -0.55, y: 2.0}
+    reach:
+      - {arm: right, start: 5.101, ramp: 0.8, duration: 1.5, target: [0.25, 0.12, 1.32]}
+cameras:
+  - {name: kinect, width: 320, rate: 30.0, position: [2.25, 0.0, 0.96],
+     rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]}
+  # on the robot's left, 2.3 m out, 1.5 m high, looking along -y and 17 deg down
+  - {name: kinect_left, width: 320, rate: 30.0, phase: 0.0167, position: [0.0, 2.3, 1.5],
+     rpy: [-1.8707963267948966, 0.0, 3.141592653589793]}
+room: {floor: true, back_wall: true, back_wall_x: -1.5}
+pipeline: {latency: -1.0}
+metrics: {settle_position: 0.005, settle_orientation: 0.01, leave_clearance: 0.6}
