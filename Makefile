@@ -10,12 +10,13 @@ STAMP := $(VENV)/.installed
 ENTRY_DIRS := dia10_avoidance/nodes dia10_avoidance/tools
 PYTEST_ARGS ?=
 
-.PHONY: setup test demo lint bench clean help
+.PHONY: setup test demo eval lint bench clean help
 
 help:
 	@echo 'make setup   create .venv and install the pinned requirements and this package'
 	@echo 'make test    setup, ruff, then the pytest suite'
 	@echo 'make demo    setup, then the live simulated cell of Experiment 1 (~20 s), plots in out/demo'
+	@echo 'make eval    setup, then the scenario suite under four variants (~10 min), out/eval'
 	@echo 'make lint    ruff only'
 	@echo 'make bench   run dia10-bench (all suites), JSON on the last line'
 
@@ -43,6 +44,14 @@ test: $(STAMP)
 DEMO_ARGS ?=
 demo: $(STAMP)
 	$(VENV)/bin/dia10-demo $(DEMO_ARGS)
+
+# The scenario suite (scenarios/suite) under none / paper / paper_escape / full
+# (dia10-eval, docs/evaluation.md): the table and the claims of issue 7 on stdout, eval.json,
+# each run's result and the figures in out/eval. EVAL_ARGS passes options, for example
+# EVAL_ARGS='--scenario s0[1-5]* --variant paper --jobs 1'.
+EVAL_ARGS ?=
+eval: $(STAMP)
+	$(VENV)/bin/dia10-eval --output out/eval $(EVAL_ARGS)
 
 bench: $(STAMP)
 	$(VENV)/bin/dia10-bench all

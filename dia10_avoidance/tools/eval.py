@@ -1,0 +1,405 @@
+"""dia10-eval: the scenario suite under four safety variants, a table and the issue's claims.
+
+  dia10-eval [FILE|DIR ...] [--scenario PATTERN] [--variant NAME] [--output DIR] [--jobs N]
+             [--duration S] [--no-plots] [--strict]
+
+Runs every scenario of the suite (default ``package://dia10_avoidance/scenarios/suite``;
+files or folders may be given instead) in simulated time (dia10_avoidance/sim/runner.py)
+under each variant, applied as scenario overrides of the controller section:
+
+  none          avoidance off (links and end effector), escape, SSM and ee_yield off
+  paper         the paper's law: link and end-effector repulsion (eq. 14-22), nothing else
+  paper_escape  paper + the escape law (controller.escape) + the yielding reference
+                (controller.ee_yield, the tool actually gives way)
+  full          paper_escape + speed and separation monitoring (controller.ssm)
+
+The runs go through a process pool (``--jobs``, default 2; each run takes about real time).
+It prints a table (per scenario and variant: contact and for how long, the minimum
+clearance and where, the time until the position error is back under the settle threshold
+after the people left, the error 2 s after they left, the time to finish the task), checks
+the two claims of issue 7 and prints PASS / FAIL for each:
+
+  (a) full: no collision in any scenario;
+  (b) paper_escape: >= 0.15 m clearance in every scenario whose approach speed is at most
+      0.5 m/s, and the task error back under 5 mm within 2 s of the person leaving.
+
+``--output`` (default out/eval) receives ``eval.json`` (the table, the claims, the
+variants' overrides), ``runs/<scenario>__<variant>.json`` (each run's full result) and the
+figures ``eval_summary.png`` and ``eval_clearance.png``; the JSON summary is also the last
+stdout line. Exit code 0 even when a claim fails (this is a report) unless ``--strict``
+(then 1); 1 when a run failed; 2 for a bad scenario or argument. docs/evaluation.md
+describes the suite, the variants and the columns.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+import datetime
+import fnmatch
+import json
+import math
+import multiprocessing
+from pathlib import Path
+import sys
+import time
+from typing import Any
+
+from ..core.params import ConfigError, flatten_mapping, leaves
+from ..core.resources import resolve
+from ..core.section_registry import SECTIONS
+from ..nodes import _blas_threads  # noqa: F401  (one BLAS thread: before numpy loads)
+from ..sim.scenario import Scenario, load_scenario
+
+SUITE = 'package://dia10_avoidance/scenarios/suite'
+VARIANT_NAMES = ('none', 'paper', 'paper_escape', 'full')
+# What each variant sets: (avoidance on, controller overrides). The keys are the contract
+# with the controller's safety wiring (core/controller_config.py).
+VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {
+    'none': (False, {'escape.enabled': False, 'ssm.enabled': False,
+                     'ee_yield.enabled': False}),
+    'paper': (True, {'escape.enabled': False, 'ssm.enabled': False,
+                     'ee_yield.enabled': False}),
+    'paper_escape': (True, {'escape.enabled': True, 'ssm.enabled': False,
+                            'ee_yield.enabled': True}),
+    'full': (True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True}),
+}
+# Parameter values tuned for the suite, per variant (controller keys, dotted). Each entry
+# says why (docs/evaluation.md, 'Tuning'); the core laws are never changed here.
+TUNING: dict[str, dict[str, Any]] = {}
+
+CLAIM_CLEARANCE = 0.15  # m, claim (b)
+CLAIM_SLOW = 0.5  # m/s, claim (b): scenarios with an approach speed up to this
+CLAIM_RECOVERY = 2.0  # s, claim (b): back under the settle threshold within this
+AFTER_LEAVE = 2.0  # s, the "error 2 s after leaving" column
+SERIES_STEP = 10  # every 10th control step (20 ms) of the series is kept for the figures
+
+
+# variants -----------------------------------------------------------------------------------
+
+def controller_keys() -> set[str]:
+    """The dotted parameter names of the controller section (as the override check has)."""
+    return {leaf.name for leaf in leaves(SECTIONS['controller'])}
+
+
+def variant_overrides(name: str, known: set[str] | None = None,
+                      tuning: Mapping[str, Mapping[str, Any]] | None = None
+                      ) -> tuple[bool, dict[str, Any]]:
+    """(avoidance on, controller overrides) of variant ``name``.
+
+    A key the controller does not have yet is left out when the variant switches it off (a
+    layer that does not exist is off); a variant that needs it raises ConfigError."""
+    if name not in VARIANTS:
+        raise ConfigError('--variant', name, 'one of ' + ', '.join(VARIANT_NAMES))
+    known = controller_keys() if known is None else known
+    avoidance, keys = VARIANTS[name]
+    out: dict[str, Any] = {}
+    for key, value in {**keys, **dict((tuning if tuning is not None else TUNING)
+                                      .get(name, {}))}.items():
+        if key in known:
+            out[key] = value
+        elif value is not False:
+            raise ConfigError(f'controller.{key}', value,
+                              f'a controller parameter (variant {name!r} needs the safety '
+                              'layer wired into the controller: controller.escape, .ssm)')
+    return avoidance, out
+
+
+def apply_variant(scenario: Scenario, name: str, duration: float | None = None,
+                  tuning: Mapping[str, Mapping[str, Any]] | None = None) -> Scenario:
+    """The scenario under variant ``name``: its own overrides, then the variant's."""
+    avoidance, keys = variant_overrides(name, tuning=tuning)
+    overrides = {k: dict(v) if isinstance(v, Mapping) else v
+                 for k, v in dict(scenario.document.get('overrides') or {}).items()}
+    controller = flatten_mapping(dict(overrides.get('controller') or {}))
+    controller.update(keys)
+    overrides['controller'] = controller
+    changes: dict[str, Any] = {'avoidance': avoidance, 'overrides': overrides}
+    if duration is not None:
+        changes['duration'] = duration
+    return scenario.variant(**changes)
+
+
+def approach_speed(scenario: Scenario) -> float:
+    """The scenario's approach speed: the largest walking speed of its people (m/s)."""
+    return max((p.motion.speed for p in scenario.people.people), default=0.0)
+
+
+# scenarios ----------------------------------------------------------------------------------
+
+def suite_files(paths: Sequence[str] | None = None) -> list[Path]:
+    """The scenario files: each path a file or a folder of ``*.yaml`` (default the suite)."""
+    out: list[Path] = []
+    for p in (paths or [SUITE]):
+        try:
+            resolved = resolve(p)
+        except FileNotFoundError as exc:
+            raise ConfigError('<scenario>', str(p), f'a scenario file or folder ({exc})') \
+                from None
+        out.extend(sorted(resolved.glob('*.yaml')) if resolved.is_dir() else [resolved])
+    if not out:
+        raise ConfigError('<scenario>', [str(p) for p in paths or [SUITE]],
+                          'at least one scenario file')
+    return out
+
+
+def select(scenarios: Mapping[Path, Scenario], patterns: Sequence[str] | None
+           ) -> dict[Path, Scenario]:
+    """The scenarios whose file stem or name matches one of the shell patterns."""
+    if not patterns:
+        return dict(scenarios)
+    got = {p: s for p, s in scenarios.items()
+           if any(fnmatch.fnmatch(p.stem, pat) or fnmatch.fnmatch(s.name, pat)
+                  for pat in patterns)}
+    if not got:
+        raise ConfigError('--scenario', list(patterns), 'patterns matching a scenario of: '
+                          + ', '.join(p.stem for p in scenarios))
+    return got
+
+
+# one run --------------------------------------------------------------------------------------
+
+def run_one(source: str, variant: str, duration: float | None = None,
+            tuning: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+    """Run one scenario file under one variant: the table row, the full result and a
+    thinned series for the figures. A process-pool task: arguments and result pickle."""
+    import numpy as np
+
+    from ..sim.runner import run_scenario
+
+    base = load_scenario(source)
+    scenario = apply_variant(base, variant, duration, tuning)
+    result = run_scenario(scenario)
+    s = result.series
+    ep = np.linalg.norm(s.e_p, axis=1)
+    row = row_from_summary(result.summary, variant, Path(source).stem, approach_speed(base))
+    leave = row['leave_time_s']
+    if leave is not None and leave + AFTER_LEAVE <= float(s.t[-1]) + 1e-9:
+        k = int(np.searchsorted(s.t, leave + AFTER_LEAVE - 1e-9))
+        row['error_after_leave_m'] = float(ep[k]) if math.isfinite(ep[k]) else None
+    thin = slice(None, None, SERIES_STEP)
+    series = {'t': s.t[thin].tolist(),
+              'clearance': np.where(np.isfinite(s.clearance[thin]), s.clearance[thin],
+                                    np.nan).tolist(),
+              'position_error': ep[thin].tolist()}
+    return {'row': row, 'summary': result.summary, 'series': series}
+
+
+def row_from_summary(summary: Mapping[str, Any], variant: str, scenario: str,
+                     speed: float) -> dict[str, Any]:
+    """The table row of one run from its result (sim/runner.py summarise)."""
+    mc, col, rec = summary['min_clearance'], summary['collisions'], summary['recovery']
+    return {
+        'scenario': scenario, 'name': summary['scenario'], 'variant': variant,
+        'approach_speed_m_s': speed,
+        'collision': bool(col['any']), 'contact_time_s': col['duration_s'],
+        'first_contact_s': col['first_time_s'], 'deepest_overlap_m': col['deepest_m'],
+        'min_clearance_m': mc['distance_m'], 'min_clearance_time_s': mc['time_s'],
+        'robot_part': mc['robot_part'], 'person_part': mc['person_part'],
+        'leave_time_s': rec['leave_time_s'], 'time_to_recover_s': rec['time_to_recover_s'],
+        'error_after_leave_m': None,
+        'max_position_error_m': summary['position_error']['max'],
+        'finish_time_s': summary['task']['finish_time_s'],
+        'status_fraction': summary['status_fraction'],
+        'real_time_factor': summary.get('performance', {}).get('real_time_factor'),
+    }
+
+
+# the claims -----------------------------------------------------------------------------------
+
+def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """Claims (a) and (b) of issue 7 over the table rows: PASS, FAIL or SKIPPED (the
+    variant was not run), with the scenarios that fail and why."""
+    rows = list(rows)
+    full = [r for r in rows if r['variant'] == 'full']
+    fails_a = [{'scenario': r['scenario'],
+                'why': f"contact {r['contact_time_s']:.3f} s from {r['first_contact_s']:.2f} s, "
+                       f"{r['robot_part']} / {r['person_part']}, overlap "
+                       f"{r['deepest_overlap_m']:.3f} m"}
+               for r in full if r['collision']]
+    a = {'claim': 'full layer: no collision in any scenario',
+         'result': 'SKIPPED' if not full else ('FAIL' if fails_a else 'PASS'),
+         'scenarios': [r['scenario'] for r in full], 'failures': fails_a}
+    slow = [r for r in rows if r['variant'] == 'paper_escape'
+            and r['approach_speed_m_s'] <= CLAIM_SLOW + 1e-9]
+    fails_b = []
+    for r in slow:
+        why = []
+        clear = r['min_clearance_m']
+        if clear is not None and clear < CLAIM_CLEARANCE:
+            why.append(f"clearance {clear:.3f} m < {CLAIM_CLEARANCE} m at "
+                       f"{r['min_clearance_time_s']:.2f} s ({r['robot_part']} / "
+                       f"{r['person_part']})")
+        if r['leave_time_s'] is not None:
+            rec = r['time_to_recover_s']
+            if rec is None:
+                why.append('position error never back under 5 mm after the person left')
+            elif rec > CLAIM_RECOVERY:
+                why.append(f'back under 5 mm {rec:.2f} s after the person left '
+                           f'(> {CLAIM_RECOVERY} s)')
+        if why:
+            fails_b.append({'scenario': r['scenario'], 'why': '; '.join(why)})
+    b = {'claim': f'paper_escape: >= {CLAIM_CLEARANCE} m clearance with approach speed <= '
+                  f'{CLAIM_SLOW} m/s, error < 5 mm within {CLAIM_RECOVERY} s of leaving',
+         'result': 'SKIPPED' if not slow else ('FAIL' if fails_b else 'PASS'),
+         'scenarios': [r['scenario'] for r in slow], 'failures': fails_b}
+    return {'a': a, 'b': b}
+
+
+# the table ------------------------------------------------------------------------------------
+
+COLUMNS = ('scenario', 'variant', 'v (m/s)', 'contact', 'min clear (m)', 'closest',
+           'recover (s)', 'e +2s (mm)', 'finish (s)')
+
+
+def _num(value: float | None, fmt: str) -> str:
+    return '-' if value is None else format(value, fmt)
+
+
+def table_rows(rows: Iterable[Mapping[str, Any]]) -> list[list[str]]:
+    """The printed cells of each row (see COLUMNS and docs/evaluation.md)."""
+    out = []
+    for r in rows:
+        contact = f"yes {r['contact_time_s']:.2f} s" if r['collision'] else 'no'
+        closest = '-' if r['robot_part'] is None else (
+            f"{_short(r['robot_part'])}/{r['person_part'].split('/')[-1]}")
+        recover = ('-' if r['leave_time_s'] is None else
+                   'never' if r['time_to_recover_s'] is None else
+                   f"{r['time_to_recover_s']:.2f}")
+        err = r['error_after_leave_m']
+        out.append([r['scenario'], r['variant'], f"{r['approach_speed_m_s']:.1f}", contact,
+                    _num(r['min_clearance_m'], '+.3f'), closest, recover,
+                    _num(None if err is None else 1e3 * err, '.1f'),
+                    _num(r['finish_time_s'], '.2f')])
+    return out
+
+
+def _short(part: str) -> str:
+    """arm_left_link_7_t_0 -> link_7_t."""
+    return part.replace('arm_left_', '').replace('arm_right_', 'right_').removesuffix('_0')
+
+
+def format_table(rows: Iterable[Mapping[str, Any]]) -> str:
+    cells = [list(COLUMNS), *table_rows(rows)]
+    widths = [max(len(c[i]) for c in cells) for i in range(len(COLUMNS))]
+    lines = ['  '.join(c.ljust(w) for c, w in zip(line, widths, strict=True)).rstrip()
+             for line in cells]
+    lines.insert(1, '  '.join('-' * w for w in widths))
+    return '\n'.join(lines)
+
+
+def format_claims(claims: Mapping[str, Any]) -> str:
+    lines = []
+    for key in ('a', 'b'):
+        c = claims[key]
+        lines.append(f"claim ({key}) {c['result']}: {c['claim']}")
+        lines.extend(f"    {f['scenario']}: {f['why']}" for f in c['failures'])
+    return '\n'.join(lines)
+
+
+# the command ----------------------------------------------------------------------------------
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='dia10-eval', description=__doc__.split('\n\n')[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog='docs/evaluation.md')
+    p.add_argument('files', nargs='*', metavar='FILE|DIR',
+                   help=f'scenario files or folders (default {SUITE})')
+    p.add_argument('--scenario', '-s', action='append', metavar='PATTERN',
+                   help='only scenarios whose file stem or name matches (shell pattern; '
+                        'repeatable)')
+    p.add_argument('--variant', '-V', action='append', choices=VARIANT_NAMES,
+                   help='only this variant (repeatable; default all four)')
+    p.add_argument('--output', '-o', type=Path, default=Path('out/eval'),
+                   help='folder for eval.json, the runs and the figures (default out/eval)')
+    p.add_argument('--jobs', '-j', type=int, default=2,
+                   help='runs in parallel (processes; default 2)')
+    p.add_argument('--duration', type=float,
+                   help="override every scenario's duration (s; for quick checks)")
+    p.add_argument('--no-plots', action='store_true', help='JSON and table only')
+    p.add_argument('--strict', action='store_true', help='exit 1 when a claim fails')
+    return p
+
+
+def run_all(jobs: Sequence[tuple[str, str]], workers: int, duration: float | None,
+            log=print) -> list[dict[str, Any]]:
+    """Run (file, variant) jobs, in a process pool when workers > 1; results in job order."""
+    if workers <= 1 or len(jobs) <= 1:
+        out = []
+        for i, (src, var) in enumerate(jobs):
+            out.append(run_one(src, var, duration))
+            log(f'[{i + 1}/{len(jobs)}] {Path(src).stem} {var} done')
+        return out
+    # spawn: fresh interpreters (no forked threads); PYTHONPATH and the BLAS setting pass on
+    ctx = multiprocessing.get_context('spawn')
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = [pool.submit(run_one, src, var, duration) for src, var in jobs]
+        for i, f in enumerate(futures):
+            f.result()
+            log(f'[{i + 1}/{len(jobs)}] {Path(jobs[i][0]).stem} {jobs[i][1]} done')
+        return [f.result() for f in futures]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    log = lambda m: print(m, file=sys.stderr)  # noqa: E731
+    try:
+        if args.jobs < 1:
+            raise ConfigError('--jobs', args.jobs, 'at least 1')
+        files = suite_files(args.files)
+        scenarios = select({f: load_scenario(f) for f in files}, args.scenario)
+        variants = [v for v in VARIANT_NAMES if v in (args.variant or VARIANT_NAMES)]
+        for v in variants:  # refuse a variant the controller cannot run before any run
+            for s in scenarios.values():
+                apply_variant(s, v, args.duration)
+    except ConfigError as exc:
+        print(f'dia10-eval: {exc}', file=sys.stderr)
+        return 2
+    jobs = [(str(f), v) for f in scenarios for v in variants]
+    log(f'dia10-eval: {len(scenarios)} scenarios x {len(variants)} variants = {len(jobs)} '
+        f'runs, {args.jobs} at a time')
+    wall0 = time.perf_counter()
+    try:
+        results = run_all(jobs, args.jobs, args.duration, log)
+    except (RuntimeError, OSError) as exc:
+        print(f'dia10-eval: a run failed: {exc}', file=sys.stderr)
+        return 1
+    rows = [r['row'] for r in results]
+    claims = check_claims(rows)
+    out = args.output
+    (out / 'runs').mkdir(parents=True, exist_ok=True)
+    for (src, var), r in zip(jobs, results, strict=True):
+        (out / 'runs' / f'{Path(src).stem}__{var}.json').write_text(
+            json.dumps(r['summary'], indent=2, allow_nan=False) + '\n', encoding='utf-8')
+    report: dict[str, Any] = {
+        'date': datetime.datetime.now(datetime.UTC).isoformat(timespec='seconds'),
+        'wall_s': time.perf_counter() - wall0,
+        'variants': {v: {'avoidance': variant_overrides(v, tuning=TUNING)[0],
+                         'controller': variant_overrides(v, tuning=TUNING)[1]}
+                     for v in variants},
+        'scenarios': {Path(f).stem: {'file': str(f), 'name': s.name,
+                                     'duration_s': s.duration,
+                                     'approach_speed_m_s': approach_speed(s)}
+                      for f, s in scenarios.items()},
+        'rows': rows, 'claims': claims}
+    if not args.no_plots:
+        from . import _eval_plots
+
+        report['plots'] = [str(p) for p in (
+            _eval_plots.plot_summary(rows, variants, out / 'eval_summary.png'),
+            _eval_plots.plot_clearance(
+                {(Path(src).stem, var): r['series'] for (src, var), r
+                 in zip(jobs, results, strict=True)}, variants,
+                out / 'eval_clearance.png'))]
+    (out / 'eval.json').write_text(json.dumps(report, indent=2, allow_nan=False) + '\n',
+                                   encoding='utf-8')
+    print(format_table(rows))
+    print(format_claims(claims))
+    print(json.dumps(report, allow_nan=False))
+    failed = any(c['result'] == 'FAIL' for c in claims.values())
+    return 1 if (args.strict and failed) else 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,238 @@
+"""dia10-eval: the suite files, the variants' overrides, the claim checks, the table and
+JSON, the filters. Fast: short scenarios and one or two variants, never the whole suite."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dia10_avoidance.core.body import capsules
+from dia10_avoidance.core.params import ConfigError
+from dia10_avoidance.sim.people import capsule_distances
+from dia10_avoidance.sim.runner import robot_model, start_configuration
+from dia10_avoidance.sim.scenario import load_scenario, scenario_from_dict
+from dia10_avoidance.tools import eval as ev
+
+ROOT = Path(__file__).resolve().parents[2]
+SUITE = sorted((ROOT / 'scenarios' / 'suite').glob('*.yaml'))
+SHORT = ROOT / 'scenarios' / 'test_reach_short.yaml'
+
+
+# the suite ----------------------------------------------------------------------------------
+
+def test_the_suite_has_the_scenarios_the_issue_asks_for():
+    assert len(SUITE) >= 12
+    assert ev.suite_files() == SUITE  # the default is the package's suite folder
+    scenarios = [load_scenario(f) for f in SUITE]
+    speeds = {round(ev.approach_speed(s), 2) for s in scenarios}
+    assert {0.3, 0.5, 0.8, 1.0, 1.6} <= speeds
+    assert any(len(s.people.people) >= 2 for s in scenarios)
+    assert any(len(s.cameras) >= 2 for s in scenarios)
+    assert any(s.task.mode == 'waypoints' for s in scenarios)
+    assert len({s.name for s in scenarios}) == len(scenarios)
+
+
+@pytest.mark.parametrize('path', SUITE, ids=[p.stem for p in SUITE])
+def test_suite_file_loads_and_is_physically_plausible(path):
+    """Validates (load_scenario), says what it tests, and its people behave: nobody's body
+    (head, torso, legs) ever enters the robot held at its start pose, an arm comes within
+    2 cm of it (the suite discriminates), and every person has left (clearance above the
+    leave threshold) at least 3 s before the end, so recovery can be measured."""
+    text = path.read_text(encoding='utf-8')
+    assert text.startswith('# Suite scenario'), 'a comment header saying what it tests'
+    assert 'Tests:' in text.split('\nname:')[0]
+    s = load_scenario(path)
+    model = robot_model(s)
+    robot = capsules(model.shapes, model.compute(start_configuration(s, model),
+                                                 jacobians=False))
+    arm = np.array(['arm' in label for label in s.people.labels])
+    t = np.arange(0.0, s.duration, 0.02)
+    d = np.array([capsule_distances(robot, s.people.capsules(ti)).min(axis=0) for ti in t])
+    assert d[:, ~arm].min() > 0.0, 'a body walks through the robot'
+    if s.task.mode == 'regulation':  # the way-point task moves the tool into the hand
+        assert d[:, arm].min() < 0.02, 'nobody comes near: the scenario cannot discriminate'
+    near = np.flatnonzero(d.min(axis=1) <= s.metrics.leave_clearance)
+    assert near.size, 'nobody comes within the leave clearance'
+    assert t[near[-1]] <= s.duration - 3.0, 'less than 3 s after the person leaves'
+
+
+# variants -----------------------------------------------------------------------------------
+
+def test_variant_overrides_are_gated_by_the_controller_keys():
+    everything = {'escape.enabled', 'ssm.enabled', 'ee_yield.enabled'}
+    assert ev.variant_overrides('full', everything, {}) == (
+        True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True})
+    assert ev.variant_overrides('none', everything, {})[0] is False
+    # a layer the controller does not have is off already; a variant that needs it fails
+    assert ev.variant_overrides('paper', {'ee_yield.enabled'}, {}) == (
+        True, {'ee_yield.enabled': False})
+    with pytest.raises(ConfigError, match='escape'):
+        ev.variant_overrides('paper_escape', {'ee_yield.enabled'}, {})
+    with pytest.raises(ConfigError, match='variant'):
+        ev.variant_overrides('everything', everything, {})
+    tuned = ev.variant_overrides('full', everything | {'ee_yield.max_offset'},
+                                 {'full': {'ee_yield.max_offset': 0.2}})
+    assert tuned[1]['ee_yield.max_offset'] == 0.2
+
+
+def test_variants_reach_the_controller_config():
+    base = scenario_from_dict({**load_scenario(SHORT).document,
+                               'overrides': {'controller': {'kp': 50.0}}}, str(SHORT))
+    known = ev.controller_keys()
+    for name in ev.VARIANT_NAMES:
+        avoidance, keys = ev.VARIANTS[name]
+        if any(k not in known and v is not False for k, v in keys.items()):
+            with pytest.raises(ConfigError):
+                ev.apply_variant(base, name)
+            continue
+        cfg = ev.apply_variant(base, name).section('controller')
+        assert cfg.link_avoidance is avoidance and cfg.ee_avoidance is avoidance
+        assert cfg.kp == 50.0  # the scenario's own overrides stay
+        for key, value in keys.items():
+            if key in known:
+                obj = cfg
+                for part in key.split('.'):
+                    obj = getattr(obj, part)
+                assert obj is value, (name, key)
+    assert ev.apply_variant(base, 'paper', duration=1.5).duration == 1.5
+
+
+# claims -------------------------------------------------------------------------------------
+
+def _row(scenario, variant, speed=0.3, clearance=0.2, collision=False, leave=5.0,
+         recover=1.0):
+    return {'scenario': scenario, 'variant': variant, 'approach_speed_m_s': speed,
+            'collision': collision, 'contact_time_s': 0.4 if collision else 0.0,
+            'first_contact_s': 3.0 if collision else None,
+            'deepest_overlap_m': 0.02 if collision else 0.0, 'min_clearance_m': clearance,
+            'min_clearance_time_s': 3.1, 'robot_part': 'arm_left_link_7_t_0',
+            'person_part': 'p/lower_arm_right', 'leave_time_s': leave,
+            'time_to_recover_s': recover}
+
+
+def test_claims_pass():
+    rows = [_row('a', 'full', 1.6, 0.01), _row('b', 'full', 0.3, 0.3),
+            _row('a', 'paper_escape', 1.6, -0.05, collision=True, recover=None),
+            _row('b', 'paper_escape', 0.5, 0.15, recover=2.0),
+            _row('c', 'paper_escape', 0.3, 0.4, leave=None, recover=None),
+            _row('a', 'none', 0.3, -0.1, collision=True)]
+    claims = ev.check_claims(rows)
+    assert claims['a']['result'] == 'PASS' and claims['a']['scenarios'] == ['a', 'b']
+    assert claims['b']['result'] == 'PASS' and claims['b']['scenarios'] == ['b', 'c']
+
+
+def test_claims_fail_with_the_reason():
+    rows = [_row('a', 'full', 1.6, -0.01, collision=True), _row('b', 'full'),
+            _row('b', 'paper_escape', 0.5, 0.149), _row('c', 'paper_escape', 0.3, 0.3,
+                                                        recover=2.01),
+            _row('d', 'paper_escape', 0.3, 0.3, recover=None)]
+    claims = ev.check_claims(rows)
+    assert claims['a']['result'] == 'FAIL'
+    assert [f['scenario'] for f in claims['a']['failures']] == ['a']
+    assert 'link_7_t' in claims['a']['failures'][0]['why']
+    b = claims['b']
+    assert b['result'] == 'FAIL'
+    assert [f['scenario'] for f in b['failures']] == ['b', 'c', 'd']
+    assert 'clearance 0.149' in b['failures'][0]['why']
+    assert '2.01 s' in b['failures'][1]['why']
+    assert 'never' in b['failures'][2]['why']
+    assert ev.check_claims([_row('a', 'paper')])['a']['result'] == 'SKIPPED'
+    assert ev.check_claims([_row('a', 'paper')])['b']['result'] == 'SKIPPED'
+
+
+def test_table_cells():
+    r = {**_row('a', 'paper', 0.5, -0.0123, collision=True), 'error_after_leave_m': 0.0031,
+         'finish_time_s': None}
+    cells = ev.table_rows([r])[0]
+    assert cells == ['a', 'paper', '0.5', 'yes 0.40 s', '-0.012', 'link_7_t/lower_arm_right',
+                     '1.00', '3.1', '-']
+    assert ev.table_rows([{**r, 'time_to_recover_s': None}])[0][6] == 'never'
+    assert ev.table_rows([{**r, 'leave_time_s': None}])[0][6] == '-'
+    text = ev.format_table([r, r])
+    assert text.splitlines()[0].split()[:2] == ['scenario', 'variant']
+    assert len(text.splitlines()) == 4
+
+
+# filters ------------------------------------------------------------------------------------
+
+def test_filters_select_scenarios_by_stem_or_name():
+    scenarios = {f: load_scenario(f) for f in SUITE[:3]}
+    assert list(ev.select(scenarios, None)) == SUITE[:3]
+    assert list(ev.select(scenarios, [SUITE[1].stem])) == [SUITE[1]]
+    assert list(ev.select(scenarios, [scenarios[SUITE[2]].name])) == [SUITE[2]]
+    assert list(ev.select(scenarios, ['s0[12]*'])) == SUITE[:2]
+    with pytest.raises(ConfigError):
+        ev.select(scenarios, ['nothing_like_it'])
+
+
+def test_bad_arguments_exit_2(tmp_path, capsys):
+    assert ev.main([str(SHORT), '--scenario', 'nope', '-o', str(tmp_path)]) == 2
+    assert ev.main([str(tmp_path / 'missing.yaml'), '-o', str(tmp_path)]) == 2
+    with pytest.raises(SystemExit) as info:
+        ev.main(['--variant', 'bogus'])
+    assert info.value.code == 2
+    assert not (tmp_path / 'eval.json').exists()
+
+
+# a real run ---------------------------------------------------------------------------------
+
+def _leaving(tmp_path: Path) -> Path:
+    """A 4 s scenario: the person reaches for the tool at once and walks off at 1.2 s."""
+    doc = load_scenario(SHORT).document
+    person = dict(doc['people'][0])
+    person.update(speed=1.5, acceleration=2.0,
+                  path=[{'x': 1.2, 'y': 0.1, 'pause': 1.2}, {'x': 1.2, 'y': -1.5}])
+    person['reach'] = [{'arm': 'right', 'start': 0.1, 'ramp': 0.4, 'duration': 0.3,
+                        'target': [0.816, 0.656, 1.337]}]
+    path = tmp_path / 'leaving.yaml'
+    path.write_text(json.dumps({**doc, 'name': 'leaving', 'duration': 4.0,
+                                'people': [person]}), encoding='utf-8')
+    return path
+
+
+def test_eval_writes_table_json_runs_and_plots(tmp_path, capsys):
+    scenario = _leaving(tmp_path)
+    out = tmp_path / 'out'
+    assert ev.main([str(scenario), '-V', 'none', '-V', 'paper', '-o', str(out),
+                    '--jobs', '2']) == 0
+    printed = capsys.readouterr().out.strip().splitlines()
+    report = json.loads(printed[-1])
+    assert report == json.loads((out / 'eval.json').read_text())
+    assert printed[0].split()[:2] == ['scenario', 'variant']
+    assert any(line.startswith('claim (a) SKIPPED') for line in printed)
+    assert set(report) >= {'date', 'variants', 'scenarios', 'rows', 'claims', 'plots'}
+    assert list(report['variants']) == ['none', 'paper']
+    assert report['variants']['none']['avoidance'] is False
+    rows = report['rows']
+    assert [(r['scenario'], r['variant']) for r in rows] == [('leaving', 'none'),
+                                                            ('leaving', 'paper')]
+    for r in rows:
+        run = json.loads((out / 'runs' / f"leaving__{r['variant']}.json").read_text())
+        assert r['min_clearance_m'] == run['min_clearance']['distance_m']
+        assert r['collision'] == run['collisions']['any']
+        assert r['time_to_recover_s'] == run['recovery']['time_to_recover_s']
+        assert run['avoidance']['links'] is (r['variant'] == 'paper')
+        assert r['approach_speed_m_s'] == 1.5
+        # the person left before 2 s: the error 2 s later is measured, and agrees with
+        # the recovery time
+        assert r['leave_time_s'] is not None and r['leave_time_s'] + 2.0 <= 4.0
+        assert r['error_after_leave_m'] is not None
+        if r['time_to_recover_s'] is not None and r['time_to_recover_s'] <= 2.0:
+            assert r['error_after_leave_m'] <= 0.005
+    assert rows[0]['collision'] and rows[0]['max_position_error_m'] < 1e-6
+    assert rows[1]['max_position_error_m'] > 1e-3  # the paper's law gave way
+    for name in ('eval_summary.png', 'eval_clearance.png'):
+        assert (out / name).stat().st_size > 5000
+
+
+def test_inline_and_pool_runs_agree(tmp_path):
+    """jobs 1 runs in this process; the figures of a run do not depend on where it ran."""
+    got = ev.run_all([(str(SHORT), 'paper')], 1, 0.6, log=lambda m: None)[0]
+    again = ev.run_one(str(SHORT), 'paper', 0.6)
+    keep = ('performance',)
+    assert ({k: v for k, v in got['summary'].items() if k not in keep}
+            == {k: v for k, v in again['summary'].items() if k not in keep})
+    assert got['row']['min_clearance_m'] == again['row']['min_clearance_m']
