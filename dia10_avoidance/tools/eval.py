@@ -73,6 +73,7 @@ CLAIM_CLEARANCE = 0.15  # m, claim (b)
 CLAIM_SLOW = 0.5  # m/s, claim (b): scenarios with an approach speed up to this
 CLAIM_RECOVERY = 2.0  # s, claim (b): back under the settle threshold within this
 AFTER_LEAVE = 2.0  # s, the "error 2 s after leaving" column
+MOVING = 0.01  # rad/s: a contact counts as 'while moving' when a joint is faster than this
 SERIES_STEP = 10  # every 10th control step (20 ms) of the series is kept for the figures
 
 
@@ -174,6 +175,10 @@ def run_one(source: str, variant: str, duration: float | None = None,
     s = result.series
     ep = np.linalg.norm(s.e_p, axis=1)
     row = row_from_summary(result.summary, variant, Path(source).stem, approach_speed(base))
+    hit = np.isfinite(s.clearance) & (s.clearance <= 0.0)
+    moving = np.nanmax(np.abs(s.velocity), axis=1) > MOVING
+    dt = float(np.median(np.diff(s.t))) if len(s.t) > 1 else 0.0
+    row['contact_moving_s'] = float(np.count_nonzero(hit & moving) * dt)
     leave = row['leave_time_s']
     if leave is not None and leave + AFTER_LEAVE <= float(s.t[-1]) + 1e-9:
         k = int(np.searchsorted(s.t, leave + AFTER_LEAVE - 1e-9))
@@ -198,7 +203,7 @@ def row_from_summary(summary: Mapping[str, Any], variant: str, scenario: str,
         'min_clearance_m': mc['distance_m'], 'min_clearance_time_s': mc['time_s'],
         'robot_part': mc['robot_part'], 'person_part': mc['person_part'],
         'leave_time_s': rec['leave_time_s'], 'time_to_recover_s': rec['time_to_recover_s'],
-        'error_after_leave_m': None,
+        'contact_moving_s': None, 'error_after_leave_m': None,
         'max_position_error_m': summary['position_error']['max'],
         'finish_time_s': summary['task']['finish_time_s'],
         'status_fraction': summary['status_fraction'],
@@ -214,13 +219,18 @@ def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     rows = list(rows)
     full = [r for r in rows if r['variant'] == 'full']
     fails_a = [{'scenario': r['scenario'],
-                'why': f"contact {r['contact_time_s']:.3f} s from {r['first_contact_s']:.2f} s, "
-                       f"{r['robot_part']} / {r['person_part']}, overlap "
-                       f"{r['deepest_overlap_m']:.3f} m"}
+                'why': f"contact {r['contact_time_s']:.3f} s "
+                       f"({r.get('contact_moving_s') or 0.0:.3f} s of it moving) from "
+                       f"{r['first_contact_s']:.2f} s, {r['robot_part']} / "
+                       f"{r['person_part']}, overlap {r['deepest_overlap_m']:.3f} m"}
                for r in full if r['collision']]
     a = {'claim': 'full layer: no collision in any scenario',
          'result': 'SKIPPED' if not full else ('FAIL' if fails_a else 'PASS'),
-         'scenarios': [r['scenario'] for r in full], 'failures': fails_a}
+         'scenarios': [r['scenario'] for r in full], 'failures': fails_a,
+         # not the claim, a diagnostic: contacts with the arm at rest (a protective stop)
+         # are what ISO/TS 15066 speed and separation monitoring allows
+         'contact_while_moving': [r['scenario'] for r in full
+                                  if (r.get('contact_moving_s') or 0.0) > 0.0]}
     slow = [r for r in rows if r['variant'] == 'paper_escape'
             and r['approach_speed_m_s'] <= CLAIM_SLOW + 1e-9]
     fails_b = []
@@ -261,7 +271,11 @@ def table_rows(rows: Iterable[Mapping[str, Any]]) -> list[list[str]]:
     """The printed cells of each row (see COLUMNS and docs/evaluation.md)."""
     out = []
     for r in rows:
-        contact = f"yes {r['contact_time_s']:.2f} s" if r['collision'] else 'no'
+        contact = 'no'
+        if r['collision']:
+            moving = r.get('contact_moving_s')
+            contact = f"yes {r['contact_time_s']:.2f} s" + (
+                '' if moving is None else f' ({moving:.2f} moving)')
         closest = '-' if r['robot_part'] is None else (
             f"{_short(r['robot_part'])}/{r['person_part'].split('/')[-1]}")
         recover = ('-' if r['leave_time_s'] is None else
@@ -295,6 +309,10 @@ def format_claims(claims: Mapping[str, Any]) -> str:
         c = claims[key]
         lines.append(f"claim ({key}) {c['result']}: {c['claim']}")
         lines.extend(f"    {f['scenario']}: {f['why']}" for f in c['failures'])
+        if key == 'a' and c['result'] == 'FAIL':
+            moving = c['contact_while_moving']
+            lines.append('    (not the claim) contact while the arm moved in: '
+                         + (', '.join(moving) if moving else 'none'))
     return '\n'.join(lines)
 
 
