@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 import datetime
 import fnmatch
 import json
@@ -341,22 +341,32 @@ def parser() -> argparse.ArgumentParser:
 
 
 def run_all(jobs: Sequence[tuple[str, str]], workers: int, duration: float | None,
-            log=print) -> list[dict[str, Any]]:
-    """Run (file, variant) jobs, in a process pool when workers > 1; results in job order."""
+            log=print, done=None) -> list[dict[str, Any]]:
+    """Run (file, variant) jobs, in a process pool when workers > 1; results in job order.
+    ``done(index, result)`` is called as each run finishes (in finishing order)."""
+    out: list[dict[str, Any] | None] = [None] * len(jobs)
+
+    def finished(i: int, result: dict[str, Any], n: int) -> None:
+        out[i] = result
+        if done is not None:
+            done(i, result)
+        row = result['row']
+        log(f'[{n}/{len(jobs)}] {Path(jobs[i][0]).stem} {jobs[i][1]}: min clearance '
+            f"{_num(row['min_clearance_m'], '+.3f')} m, contact "
+            f"{row['contact_time_s']:.2f} s")
+
     if workers <= 1 or len(jobs) <= 1:
-        out = []
         for i, (src, var) in enumerate(jobs):
-            out.append(run_one(src, var, duration))
-            log(f'[{i + 1}/{len(jobs)}] {Path(src).stem} {var} done')
-        return out
+            finished(i, run_one(src, var, duration), i + 1)
+        return out  # type: ignore[return-value]
     # spawn: fresh interpreters (no forked threads); PYTHONPATH and the BLAS setting pass on
     ctx = multiprocessing.get_context('spawn')
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = [pool.submit(run_one, src, var, duration) for src, var in jobs]
-        for i, f in enumerate(futures):
-            f.result()
-            log(f'[{i + 1}/{len(jobs)}] {Path(jobs[i][0]).stem} {jobs[i][1]} done')
-        return [f.result() for f in futures]
+        futures = {pool.submit(run_one, src, var, duration): i
+                   for i, (src, var) in enumerate(jobs)}
+        for n, f in enumerate(as_completed(futures), start=1):
+            finished(futures[f], f.result(), n)
+    return out  # type: ignore[return-value]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -377,19 +387,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     jobs = [(str(f), v) for f in scenarios for v in variants]
     log(f'dia10-eval: {len(scenarios)} scenarios x {len(variants)} variants = {len(jobs)} '
         f'runs, {args.jobs} at a time')
+    out = args.output
+    (out / 'runs').mkdir(parents=True, exist_ok=True)
+
+    def write_run(i: int, result: dict[str, Any]) -> None:  # each run as soon as it is done
+        src, var = jobs[i]
+        (out / 'runs' / f'{Path(src).stem}__{var}.json').write_text(
+            json.dumps(result['summary'], indent=2, allow_nan=False) + '\n',
+            encoding='utf-8')
+
     wall0 = time.perf_counter()
     try:
-        results = run_all(jobs, args.jobs, args.duration, log)
+        results = run_all(jobs, args.jobs, args.duration, log, write_run)
     except (RuntimeError, OSError) as exc:
         print(f'dia10-eval: a run failed: {exc}', file=sys.stderr)
         return 1
     rows = [r['row'] for r in results]
     claims = check_claims(rows)
-    out = args.output
-    (out / 'runs').mkdir(parents=True, exist_ok=True)
-    for (src, var), r in zip(jobs, results, strict=True):
-        (out / 'runs' / f'{Path(src).stem}__{var}.json').write_text(
-            json.dumps(r['summary'], indent=2, allow_nan=False) + '\n', encoding='utf-8')
     report: dict[str, Any] = {
         'date': datetime.datetime.now(datetime.UTC).isoformat(timespec='seconds'),
         'wall_s': time.perf_counter() - wall0,

@@ -180,15 +180,15 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
 # a real run ---------------------------------------------------------------------------------
 
 def _leaving(tmp_path: Path) -> Path:
-    """A 4 s scenario: the person reaches for the tool at once and walks off at 1.2 s."""
+    """A 5.5 s scenario: the person reaches for the tool at once and walks off (gone ~2.7 s)."""
     doc = load_scenario(SHORT).document
     person = dict(doc['people'][0])
     person.update(speed=1.5, acceleration=2.0,
-                  path=[{'x': 1.2, 'y': 0.1, 'pause': 1.2}, {'x': 1.2, 'y': -1.5}])
+                  path=[{'x': 1.2, 'y': 0.1, 'pause': 0.5}, {'x': 1.2, 'y': -1.5}])
     person['reach'] = [{'arm': 'right', 'start': 0.1, 'ramp': 0.4, 'duration': 0.3,
                         'target': [0.816, 0.656, 1.337]}]
     path = tmp_path / 'leaving.yaml'
-    path.write_text(json.dumps({**doc, 'name': 'leaving', 'duration': 4.0,
+    path.write_text(json.dumps({**doc, 'name': 'leaving', 'duration': 5.5,
                                 'people': [person]}), encoding='utf-8')
     return path
 
@@ -218,7 +218,7 @@ def test_eval_writes_table_json_runs_and_plots(tmp_path, capsys):
         assert r['approach_speed_m_s'] == 1.5
         # the person left before 2 s: the error 2 s later is measured, and agrees with
         # the recovery time
-        assert r['leave_time_s'] is not None and r['leave_time_s'] + 2.0 <= 4.0
+        assert r['leave_time_s'] is not None and r['leave_time_s'] + 2.0 <= 5.5
         assert r['error_after_leave_m'] is not None
         if r['time_to_recover_s'] is not None and r['time_to_recover_s'] <= 2.0:
             assert r['error_after_leave_m'] <= 0.005
