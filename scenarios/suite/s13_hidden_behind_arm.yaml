@@ -1,10 +1,12 @@
 # Suite scenario s13 (docs/evaluation.md): a person HIDDEN BEHIND THE ARM from the camera.
 #
 # Tests: a person the Kinect cannot see where it matters: the person walks in along -y behind
-# the robot (x = -0.5 m, seen while walking), stops in the shadow of the robot's torso and
-# left shoulder as seen from the Kinect (2.75 m in front), and reaches over the left shoulder
-# for the top of links 1-2 (0.25, 0.12, 1.32): the hand and forearm are behind the arm, and
-# what is close to the arm is removed by the body filter. Withdraws, walks back out.
+# the robot (x = -0.5 m), stops behind the robot's torso and left shoulder as seen from the
+# Kinect (2.75 m in front), and reaches over the left shoulder for the top of links 1-2
+# (0.25, 0.12, 1.32). The reaching forearm and hand are behind the arm (and what is near the
+# arm is removed by the body filter): at the deepest reach the filtered cloud holds about 20
+# points of that forearm, against 150-380 each of the head, torso, other arm and leg, which
+# stay in view. Withdraws and walks back out.
 # Approach speed: 0.5 m/s. Without avoidance: the hand touches the shoulder links.
 # s14 is the same with a second camera.
 name: suite_hidden_behind_arm
