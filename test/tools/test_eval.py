@@ -3,6 +3,7 @@ JSON, the filters. Fast: short scenarios and one or two variants, never the whol
 
 from __future__ import annotations
 
+import ast
 import json
 from pathlib import Path
 
@@ -33,6 +34,19 @@ def test_the_suite_has_the_scenarios_the_issue_asks_for():
     assert any(len(s.cameras) >= 2 for s in scenarios)
     assert any(s.task.mode == 'waypoints' for s in scenarios)
     assert len({s.name for s in scenarios}) == len(scenarios)
+
+
+def test_setup_installs_the_suite_into_share():
+    """setup.py's data_files (its functions only; setup() itself is not called) put every
+    suite file into share/dia10_avoidance/scenarios/suite, where package:// finds it."""
+    tree = ast.parse((ROOT / 'setup.py').read_text(encoding='utf-8'))
+    defs = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom, ast.FunctionDef,
+                                                   ast.Assign))]
+    ns = {'__file__': str(ROOT / 'setup.py')}
+    exec(compile(ast.Module(defs, []), 'setup.py', 'exec'), ns)
+    installed = {(dest, Path(f).name) for dest, files in ns['_data_files']() for f in files}
+    for path in SUITE:
+        assert ('share/dia10_avoidance/scenarios/suite', path.name) in installed, path.name
 
 
 @pytest.mark.parametrize('path', SUITE, ids=[p.stem for p in SUITE])
