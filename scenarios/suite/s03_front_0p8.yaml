@@ -3,8 +3,9 @@
 # tool from the camera's side (the speed sweep s01-s05 differs only in speed, acceleration and
 # timing). The person walks in along -x beside the Kinect (y = 0.5 m), decelerating at
 # 1.2 m/s^2; the Kinect sees nothing nearer than 0.8 m, so the person appears at x = 1.45 m.
-# They stop with the torso 0.085 m from the tool (if the arm did not move), reach for the
-# tool with the right hand (touching it when the arm stays), withdraw and walk back out.
+# They stop with the torso 0.15 m from the tool (if the arm did not move), reach for the
+# tool with the right hand (the hand ends 2 cm inside the tool's surface if the arm stays),
+# withdraw and walk back out.
 # Approach speed: 0.8 m/s (walking). Without avoidance: the hand touches the tool.
 name: suite_front_0p8
 description: >
@@ -26,10 +27,10 @@ people:
     face: [0.816, 0.656]
     path:
       - {x: 2.6, y: 0.5}
-      - {x: 1.05, y: 0.5, pause: 3.3}
+      - {x: 1.12, y: 0.5, pause: 3.3}
       - {x: 2.6, y: 0.5}
     reach:
-      - {arm: right, start: 3.504, ramp: 0.6, duration: 1.2, target: [0.816, 0.656, 1.337]}
+      - {arm: right, start: 3.417, ramp: 0.6, duration: 1.2, target: [0.879, 0.66, 1.352]}
 cameras:
   - {name: kinect, width: 320, rate: 30.0, position: [2.25, 0.0, 0.96],
      rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]}

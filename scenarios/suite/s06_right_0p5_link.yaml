@@ -27,7 +27,7 @@ people:
       - {x: 1.05, y: 0.36, pause: 3.8}
       - {x: 1.05, y: -1.8}
     reach:
-      - {arm: right, start: 5.72, ramp: 0.7, duration: 1.5, target: [0.668, 0.516, 1.1]}
+      - {arm: right, start: 5.72, ramp: 0.7, duration: 1.5, target: [0.733, 0.52, 1.147]}
 cameras:
   - {name: kinect, width: 320, rate: 30.0, position: [2.25, 0.0, 0.96],
      rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]}

@@ -27,7 +27,7 @@ people:
       - {x: 1.0, y: 0.98, pause: 3.3}
       - {x: 1.0, y: 2.4}
     reach:
-      - {arm: left, start: 3.342, ramp: 0.6, duration: 1.2, target: [0.816, 0.656, 1.337]}
+      - {arm: left, start: 3.342, ramp: 0.6, duration: 1.2, target: [0.87, 0.69, 1.351]}
 cameras:
   - {name: kinect, width: 320, rate: 30.0, position: [2.25, 0.0, 0.96],
      rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]}

@@ -26,7 +26,7 @@ people:
       - {x: 1.08, y: 0.42, pause: 2.9}
       - {x: 2.5, y: -1.3}
     reach:
-      - {arm: right, start: 2.934, ramp: 0.5, duration: 1.0, target: [0.816, 0.656, 1.337]}
+      - {arm: right, start: 2.934, ramp: 0.5, duration: 1.0, target: [0.878, 0.643, 1.352]}
 cameras:
   - {name: kinect, width: 320, rate: 30.0, position: [2.25, 0.0, 0.96],
      rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]}

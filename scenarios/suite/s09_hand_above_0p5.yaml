@@ -2,9 +2,10 @@
 # Tests: an approach of the tool from above (the escape's head-on side for a hand coming down
 # is horizontal, docs/escape_and_ssm.md E7). The person walks in from the robot's right at
 # x = 1.2 m (in view), raising the straight right arm toward the shelf over the cell while
-# still 0.8 m away (the hand goes up out of the Kinect's view, above z ~ 1.6 m), stops in
+# still 1 m away (the hand goes up out of the Kinect's view, above z ~ 1.6 m), stops in
 # front of the tool with the arm up, and lowers it: the arm sweeps down through the tool's
-# place from above. Then they walk back out. Approach speed: 0.5 m/s (walking); the hand comes down at about 1 m/s.
+# place from above. Then they walk back out. Approach speed: 0.5 m/s (walking); the arm is lowered over 2 s (the hand at
+# about 1 m/s on average, 1.5 m/s at most).
 # Without avoidance: the forearm sweeps through the tool.
 name: suite_hand_above_0p5
 description: >
@@ -26,10 +27,10 @@ people:
     face: [0.816, 0.656]
     path:
       - {x: 1.2, y: -1.6}
-      - {x: 1.2, y: 0.48, pause: 2.8}
+      - {x: 1.2, y: 0.48, pause: 3.1}
       - {x: 1.2, y: -1.6}
     reach:
-      - {arm: right, start: 3.36, ramp: 0.8, duration: 2.0, target: [0.75, 0.72, 2.45]}
+      - {arm: right, start: 2.56, ramp: 2.0, duration: 1.2, target: [0.75, 0.72, 2.45]}
 cameras:
   - {name: kinect, width: 320, rate: 30.0, position: [2.25, 0.0, 0.96],
      rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]}

@@ -28,7 +28,7 @@ people:
       - {x: 1.05, y: 0.3, pause: 4.7}
       - {x: 1.05, y: -1.8}
     reach:
-      - {arm: right, start: 3.667, ramp: 0.6, duration: 2.6, target: [0.668, 0.516, 1.1]}
+      - {arm: right, start: 3.667, ramp: 0.6, duration: 2.6, target: [0.734, 0.51, 1.145]}
   - name: visitor
     start_time: 0.407
     speed: 0.5
@@ -39,7 +39,7 @@ people:
       - {x: 1.12, y: 0.85, pause: 4.5}
       - {x: 2.6, y: 0.85}
     reach:
-      - {arm: left, start: 4.267, ramp: 0.7, duration: 1.2, target: [0.816, 0.656, 1.337]}
+      - {arm: left, start: 4.267, ramp: 0.7, duration: 1.2, target: [0.879, 0.66, 1.351]}
 cameras:
   - {name: kinect, width: 320, rate: 30.0, position: [2.25, 0.0, 0.96],
      rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]}

@@ -1,12 +1,12 @@
 # Suite scenario s13 (docs/evaluation.md): a person HIDDEN BEHIND THE ARM from the camera.
 #
 # Tests: a person the Kinect cannot see where it matters: the person walks in along -y behind
-# the robot (x = -0.5 m), stops behind the robot's torso and left shoulder as seen from the
-# Kinect (2.75 m in front), and reaches over the left shoulder for the top of links 1-2
-# (0.25, 0.12, 1.32). The reaching forearm and hand are behind the arm (and what is near the
-# arm is removed by the body filter): at the deepest reach the filtered cloud holds about 20
-# points of that forearm, against 150-380 each of the head, torso, other arm and leg, which
-# stay in view. Withdraws and walks back out.
+# the robot's left shoulder (x = -0.35 m), stops there (torso 0.44 m from the torso column),
+# and reaches from behind for the upper arm (link 3; the hand touches its far side). The
+# reaching forearm and hand are behind the arm as seen from the Kinect 2.6 m in front (and
+# what is near the arm is removed by the body filter): at the deepest reach the filtered
+# cloud holds about 35 points of that forearm, against 170-660 each of the head, torso,
+# other arm and legs, which stay in view. Withdraws and walks back out.
 # Approach speed: 0.5 m/s. Without avoidance: the hand touches the shoulder links.
 # s14 is the same with a second camera.
 name: suite_hidden_behind_arm
@@ -26,13 +26,13 @@ people:
     start_time: 0.5
     speed: 0.5
     acceleration: 1.0
-    face: [0.25, 0.12]
+    face: [0.4, 0.22]
     path:
-      - {x: -0.55, y: 2.0}
-      - {x: -0.5, y: 0.15, pause: 4.0}
-      - {x: -0.55, y: 2.0}
+      - {x: -0.4, y: 2.0}
+      - {x: -0.35, y: 0.45, pause: 4.0}
+      - {x: -0.4, y: 2.0}
     reach:
-      - {arm: right, start: 5.101, ramp: 0.8, duration: 1.5, target: [0.25, 0.12, 1.32]}
+      - {arm: right, start: 4.502, ramp: 0.8, duration: 1.5, target: [0.307, 0.224, 1.147]}
 cameras:
   - {name: kinect, width: 320, rate: 30.0, position: [2.25, 0.0, 0.96],
      rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]}
