@@ -62,8 +62,12 @@ class ControlPoints:
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()  # a work area of our own
+        # Every link a controlled joint moves: the controlled arm's, and the other arm's too
+        # (the torso joint carries it). An uncontrolled link that moves with the torso must
+        # be watched, or a self-motion or evasion could swing it into a person.
         controlled = {int(j) for j in robot.controlled_pin_joints}
-        shapes = [s for s in robot.shapes if s.joint in controlled]
+        shapes = [s for s in robot.shapes
+                  if controlled & {int(j) for j in self.model.supports[s.joint]}]
         self.shapes = tuple(shapes)
         self.layout: SphereLayout = sphere_layout(shapes, spacing)
         self.radii = self.layout.radii

@@ -175,7 +175,7 @@ class ControllerSsmConfig(SsmConfig):
         1.0, 'in an evasive stop every monitored point closer than this to an obstacle moves '
         'away from it (eq. 19 profile over this range)', low=0.05, high=5.0, unit='m')
     evade_speed: float = param(
-        0.5, 'in an evasive stop, the speed of a point at the obstacle (eq. 19 v_max)',
+        0.8, 'in an evasive stop, the speed of a point at the obstacle (eq. 19 v_max)',
         low=0.0, high=2.0, unit='m/s')
     evade_toward_speed: float = param(
         0.02, 'in an evasive stop no monitored robot point moves toward its nearest obstacle '

@@ -36,14 +36,23 @@ def fields(points, q, obstacles, gain=K):
     return frame, link_repulsion(points, frame, dist, near, gain, ETA_LIM, ETA_MIN)
 
 
-def test_control_spheres_are_the_body_filter_layout_on_the_controlled_links(robot, points):
-    shapes = [s for s in robot.shapes if s.joint in set(robot.controlled_pin_joints.tolist())]
+def test_control_spheres_are_the_body_filter_layout_on_the_links_the_controlled_joints_move(
+        robot, points):
+    """The controlled arm and the torso, and the other arm, which the torso joint carries."""
+    controlled = set(robot.controlled_pin_joints.tolist())
+    shapes = [s for s in robot.shapes if controlled & set(robot.model.supports[s.joint])]
     expected = sphere_layout(shapes, 0.1)
     np.testing.assert_array_equal(points.layout.joints, expected.joints)
     np.testing.assert_allclose(points.layout.local, expected.local)
     np.testing.assert_allclose(points.radii, expected.radii)
+    arm = [f'arm_{{}}_link_{i}_{c}' for i, c in zip(range(1, 8), 'sleurbt', strict=True)]
     assert set(points.link_names) == {'torso_link_b1'} | {
-        f'arm_left_link_{i}_{c}' for i, c in zip(range(1, 8), 'sleurbt', strict=True)}
+        n.format(side) for n in arm for side in ('left', 'right')}
+    # the right arm's spheres move with the torso joint only
+    right = [k for k, n in enumerate(points.layout.links) if n.startswith('arm_right')]
+    torso = list(robot.controlled_joints).index('torso_joint_b1')
+    mask = points._mask[right]
+    assert mask[:, torso].all() and mask.sum() == len(right)
     # Upper arm 0.44 m, spacing 0.1: lambda = 5, d = 0.088, 6 centres, r_s^2 = 0.044^2 + 0.08^2.
     upper = [i for i, n in enumerate(points.layout.links) if n == 'arm_left_link_3_e']
     assert len(upper) == 6

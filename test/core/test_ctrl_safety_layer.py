@@ -139,7 +139,7 @@ def test_in_an_evasive_stop_the_arm_gives_way_and_never_moves_toward_the_hand(ro
     state['hand'] = tool0 + np.array([0.0, -0.16, 0.0])
     outs = sim.run(1.5)
     stops = [o for o in outs if o.status is ControllerStatus.PROTECTIVE_STOP]
-    assert len(stops) > 0.8 * len(outs)
+    assert len(stops) >= 0.5 * len(outs)  # until the arm has backed off beyond S_p
     assert all('evading' in o.reason for o in stops)
     seps = [o.ssm.separation for o in stops]
     assert seps[-1] > seps[0] + 0.05  # the tool gave way
