@@ -548,7 +548,15 @@ class ReactiveController:
         (and the tool point) to the nearest obstacle point, the person's speed toward that
         robot point from the tracked velocities (None: unknown, the standard's 1.6 m/s), and
         the robot's speed toward the obstacles, max_i n_i . c_i_dot with c_i_dot = J_c,i u of
-        the previous command (the tool: J_p u)."""
+        the previous command (the tool: J_p u). Obstacles of fewer than ``ssm.min_points``
+        points are sensor noise (flying pixels at depth edges) and do not count: a single
+        point of unknown speed would otherwise stop the arm (S_p at 1.6 m/s is about 1 m)
+        and keep it from resuming."""
+        if dist is not None and obstacles is not None and self.cfg.ssm.min_points > 1:
+            small = np.array([o.points.shape[0] < self.cfg.ssm.min_points
+                              for o in obstacles.obstacles])
+            if small.any():
+                dist = np.where(small[None, :], np.inf, dist)
         if dist is None or not np.isfinite(dist).any():
             self._monitored = (np.zeros(0, dtype=int), np.zeros((0, 3)), None, np.zeros(0),
                                math.inf)

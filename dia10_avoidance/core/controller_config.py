@@ -180,6 +180,10 @@ class ControllerSsmConfig(SsmConfig):
     evade_toward_speed: float = param(
         0.02, 'in an evasive stop no monitored robot point moves toward its nearest obstacle '
         'point faster than this', low=0.0, high=0.5, unit='m/s')
+    min_points: int = param(
+        5, 'obstacles (point groups, controller.obstacles) of fewer points are sensor noise '
+        "for the monitor (a depth camera's flying pixels); the fields still see them",
+        low=1, high=1000)
     monitor_range: float = param(
         3.0, 'obstacle points up to this far from the robot count for the separation; '
         'farther away the separation reads as clear (keep it above S_p + slow_margin at '

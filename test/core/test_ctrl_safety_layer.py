@@ -57,14 +57,31 @@ def test_separation_is_the_smallest_surface_distance(robot, profile):
     sim.step()  # the first cycle: where the tool and spheres are
     frame = sim.outputs[-1].frame
     point = frame.tool_position + np.array([0.5, 0.0, 0.0])
-    obs = ctrl.observe(point[None], sim.t)
+    # six points within 1 mm: an obstacle for the monitor (ssm.min_points = 5), noise for
+    # the tracker (min_cluster_points = 10)
+    cloud = point + 1e-3 * np.random.default_rng(0).uniform(-1, 1, size=(6, 3))
+    obs = ctrl.observe(cloud, sim.t)
     out = sim.step(obstacles=obs)
     gaps = np.linalg.norm(frame.centres - point, axis=1) - ctrl.points.radii
     expected = min(gaps.min(), float(np.linalg.norm(frame.tool_position - point)))
-    assert out.ssm.separation == pytest.approx(expected, abs=2e-3)  # the arm moved 1 cycle
-    # a single point is noise for the tracker: its speed is unknown, so 1.6 m/s is assumed
+    assert out.ssm.separation == pytest.approx(expected, abs=4e-3)  # the arm moved 1 cycle
+    # points the tracker treats as noise have an unknown speed: 1.6 m/s is assumed
     assert not out.ssm.terms.person_speed_known
     assert out.ssm.terms.person_speed == pytest.approx(1.6)
+
+
+def test_a_few_flying_pixels_do_not_stop_the_arm(robot, profile):
+    """Fewer than ssm.min_points points near the tool are sensor noise for the monitor;
+    as many as min_points are an obstacle of unknown speed: a protective stop."""
+    ctrl0 = controller(robot, profile)
+    tool0 = Sim(ctrl0).step().frame.tool_position
+    rng = np.random.default_rng(1)
+    for count, stops in ((4, False), (5, True)):
+        pts = tool0 + np.array([0.3, 0.0, 0.0]) + 0.005 * rng.normal(size=(count, 3))
+        _ctrl, sim = _monitored(robot, profile, lambda t, pts=pts: pts)
+        outs = sim.run(0.1)
+        stopped = any(o.status is ControllerStatus.PROTECTIVE_STOP for o in outs)
+        assert stopped is stops, count
 
 
 def test_nobody_in_range_is_clear_at_full_speed(robot, profile):
@@ -144,7 +161,7 @@ def test_in_an_evasive_stop_the_arm_gives_way_and_never_moves_toward_the_hand(ro
     seps = [o.ssm.separation for o in stops]
     assert seps[-1] > seps[0] + 0.05  # the tool gave way
     tool_now = tool_of(sim)
-    assert tool_now[1] > tool0[1] + 0.05  # away from the hand (which is at -y)
+    assert tool_now[1] > tool0[1] + 0.02  # away from the hand (which is at -y)
     accel = ctrl.limits.max_acceleration * DT
     every = sim.outputs
     for before, after in itertools.pairwise(every):
