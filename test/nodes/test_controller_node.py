@@ -12,6 +12,8 @@ from std_msgs.msg import Float64MultiArray, Int8
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
+from dia10_avoidance.core.config import load_profile
+from dia10_avoidance.core.control_points import ControlPoints
 from dia10_avoidance.core.controller_status import ControllerStatus as S
 from dia10_avoidance.core.robot_config import DIA10_JOINTS, DIA10_START
 from dia10_avoidance.nodes._messages import joint_state, xyz_to_cloud
@@ -85,7 +87,8 @@ def test_controller_and_mock_robot_reach_p0_hold_it_and_follow_a_new_goal(ros, r
     # Markers and diagnostics beside the data.
     m = markers.wait(lambda m: any(k.ns == 'control_spheres' for k in m.markers),
                      timeout=10.0, what='markers')
-    assert sum(len(k.points) for k in m.markers if k.ns == 'control_spheres') == 26
+    spheres = len(ControlPoints(robot, load_profile(ros.profile({})).robot.sphere_spacing))
+    assert sum(len(k.points) for k in m.markers if k.ns == 'control_spheres') == spheres
     d = diags.wait(lambda a: any(s.name == 'controller: control loop' for s in a.status)
                    and any(v.key == 'loop.period_p99_ms' for s in a.status for v in s.values),
                    timeout=10.0, what='controller diagnostics')
