@@ -41,6 +41,7 @@ from dataclasses import dataclass, field, replace
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .control_points import ControlFrame, ControlPoints
 from .controller_config import ControllerConfig
@@ -136,9 +137,6 @@ class ReactiveController:
         if cfg.ee_avoidance:
             reach.append(cfg.ee_rho)
         self._reach = max(reach) if reach else 0.0
-        self._query_range = self._reach
-        if cfg.ssm.enabled:
-            self._query_range = max(self._reach, cfg.ssm.monitor_range)
         # Obstacle velocities for the escape law and the monitor: the tracker is touched
         # only by observe() (the cloud thread); step() reads the frozen ObstacleMotion.
         self.tracker = (ObstacleTracker(cfg.tracking)
@@ -177,6 +175,16 @@ class ReactiveController:
         called between the pieces of the work (the node lets its control loop run there)."""
         obs = self.cfg.obstacles
         built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause)
+        if self.ssm is not None:
+            # the monitor's own index: every point of the groups it counts (not noise), for
+            # one nearest-point query per cycle over its longer range
+            kept = [o.points for o in built.obstacles
+                    if o.points.shape[0] >= self.cfg.ssm.min_points]
+            if kept:
+                if pause is not None:
+                    pause()
+                tree = cKDTree(np.vstack(kept), balanced_tree=False, compact_nodes=False)
+                built = replace(built, separation_tree=tree)
         if self.tracker is None:
             return built
         if pause is not None:
@@ -324,25 +332,21 @@ class ReactiveController:
         # 4. obstacles, and speed and separation monitoring
         links = None
         ee = None
-        dist = near = None
-        if obstacles is not None and len(obstacles) and self._query_range > 0.0:
-            query = np.vstack([frame.centres, frame.tool_position[None]])
-            dist, near = obstacles.nearest(query, self._query_range)
-            # the fields see only their range of influence (the monitor looks farther)
-            fields = dist if self._query_range <= self._reach else np.where(
-                dist <= self._reach, dist, np.inf)
+        query = np.vstack([frame.centres, frame.tool_position[None]])
+        if obstacles is not None and len(obstacles) and self._reach > 0.0:
+            dist, near = obstacles.nearest(query, self._reach)
             if cfg.link_avoidance:
-                links = link_repulsion(self.points, frame, fields[:-1], near[:-1],
+                links = link_repulsion(self.points, frame, dist[:-1], near[:-1],
                                        cfg.link_gain, cfg.link_eta_lim,
                                        cfg.obstacles.min_distance)
             if cfg.ee_avoidance:
-                ee = ee_repulsion(frame.tool_position, fields[-1], near[-1], cfg.ee_v_max,
+                ee = ee_repulsion(frame.tool_position, dist[-1], near[-1], cfg.ee_v_max,
                                   cfg.ee_rho, cfg.ee_b)
         if (links is not None and links.active) or (ee is not None and ee.active):
             flags |= StatusFlags.AVOIDING
         monitor = None
         if self.ssm is not None:
-            monitor = self._monitor(frame, dist, near, obstacles, t)
+            monitor = self._monitor(frame, query, obstacles, t)
             if monitor.scale <= 0.0:
                 return self._protective_stop(t, frame, theta_c, obstacles, links, ee, monitor,
                                              flags, reason)
@@ -542,44 +546,43 @@ class ReactiveController:
             speeds.append(float(tool_normal @ (frame.jacobian[:3] @ u)))
         return max(speeds)
 
-    def _monitor(self, frame: ControlFrame, dist: np.ndarray | None, near: np.ndarray | None,
-                 obstacles: ObstacleSet | None, t: float) -> SsmOutput:
+    def _monitor(self, frame: ControlFrame, query: np.ndarray, obstacles: ObstacleSet | None,
+                 t: float) -> SsmOutput:
         """One step of the monitor (S1-S8): separation d from the control spheres' surfaces
-        (and the tool point) to the nearest obstacle point, the person's speed toward that
-        robot point from the tracked velocities (None: unknown, the standard's 1.6 m/s), and
-        the robot's speed toward the obstacles, max_i n_i . c_i_dot with c_i_dot = J_c,i u of
-        the previous command (the tool: J_p u). Obstacles of fewer than ``ssm.min_points``
-        points are sensor noise (flying pixels at depth edges) and do not count: a single
-        point of unknown speed would otherwise stop the arm (S_p at 1.6 m/s is about 1 m)
-        and keep it from resuming."""
-        if dist is not None and obstacles is not None and self.cfg.ssm.min_points > 1:
-            small = np.array([o.points.shape[0] < self.cfg.ssm.min_points
-                              for o in obstacles.obstacles])
-            if small.any():
-                dist = np.where(small[None, :], np.inf, dist)
-        if dist is None or not np.isfinite(dist).any():
+        (and the tool point, the last row of ``query``) to the nearest obstacle point within
+        ``ssm.monitor_range``, the person's speed toward that robot point from the tracked
+        velocities (None: unknown, the standard's 1.6 m/s), and the robot's speed toward the
+        obstacles, max_i n_i . c_i_dot with c_i_dot = J_c,i u of the previous command (the
+        tool: J_p u). Point groups of fewer than ``ssm.min_points`` points are sensor noise
+        (flying pixels at depth edges) and are left out of the monitor's index (observe()):
+        a single point of unknown speed would otherwise stop the arm (S_p at 1.6 m/s is
+        about 1 m) and keep it from resuming."""
+        tree = None if obstacles is None else obstacles.separation_tree
+        if tree is None:
+            self._monitored = (np.zeros(0, dtype=int), np.zeros((0, 3)), None, np.zeros(0),
+                               math.inf)
+            return self.ssm.step(t, math.inf, 0.0, 0.0)
+        d_row, idx = tree.query(query, k=1, distance_upper_bound=self.cfg.ssm.monitor_range)
+        seen = np.isfinite(d_row)
+        if not seen.any():
             self._monitored = (np.zeros(0, dtype=int), np.zeros((0, 3)), None, np.zeros(0),
                                math.inf)
             return self.ssm.step(t, math.inf, 0.0, 0.0)
         radii = np.append(self.points.radii, 0.0)  # the last row is the tool point
-        k_near = np.argmin(dist, axis=1)
-        rows = np.arange(dist.shape[0])
-        d_row = dist[rows, k_near]
-        seen = np.isfinite(d_row)
-        centres = np.vstack([frame.centres, frame.tool_position[None]])
-        toward = near[rows, k_near] - centres  # from each robot point to its nearest point
-        toward[~seen] = 0.0
+        nearest = np.zeros_like(query)
+        nearest[seen] = tree.data[idx[seen]]
+        toward = np.where(seen[:, None], nearest - query, 0.0)  # robot point -> obstacle
         length = np.where(seen, d_row, 1.0)
         normals = toward / np.maximum(length, 1e-9)[:, None]
         gaps = np.where(seen, d_row - radii, np.inf)
         i = int(np.argmin(gaps))
         separation = float(max(gaps[i], 0.0)) if gaps[i] > 0.0 else float(gaps[i])
-        robot_point = centres[i] + radii[i] * normals[i]
+        robot_point = query[i] + radii[i] * normals[i]
         spheres = np.flatnonzero(seen[:-1])
         self._monitored = (spheres, normals[spheres], normals[-1] if seen[-1] else None,
                            gaps[spheres], float(gaps[-1]))
         robot_speed = self._toward_speed(frame, self._u_prev)
-        return self.ssm.step(t, separation, self._person_speed(obstacles, near[i, k_near[i]],
+        return self.ssm.step(t, separation, self._person_speed(obstacles, nearest[i],
                                                                robot_point), robot_speed)
 
     def _person_speed(self, obstacles: ObstacleSet | None, nearest: np.ndarray,

@@ -81,6 +81,9 @@ class ObstacleSet:
     # The tracked velocities of this set (obstacle_tracking.ObstacleMotion), when the
     # controller estimates them (escape, speed and separation monitoring); else None.
     motion: Any = None
+    # One cKDTree over the points of the obstacles the separation monitor counts (the
+    # controller builds it in observe() when SSM is on); else None.
+    separation_tree: Any = field(default=None, repr=False, compare=False)
     index: ObstacleIndex | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
