@@ -8,12 +8,16 @@ a domain. Tests and benchmarks use 1..100, the demo 101..200.
 from __future__ import annotations
 
 import fcntl
+import itertools
 import os
 from pathlib import Path
 import tempfile
 from typing import IO
 
 LOCK_DIR = Path(tempfile.gettempdir()) / 'dia10_avoidance_domains'
+
+
+_CLAIMS = itertools.count()
 
 
 def claim_domain(first: int = 1, last: int = 100) -> tuple[int, IO[str]]:
@@ -23,7 +27,10 @@ def claim_domain(first: int = 1, last: int = 100) -> tuple[int, IO[str]]:
     """
     LOCK_DIR.mkdir(exist_ok=True)
     span = last - first + 1
-    start = os.getpid() % span
+    # A new id for each claim of this process too: a participant that has just been shut
+    # down may still deliver a sample or two, and the next user of its id (the next test)
+    # must not receive them.
+    start = (os.getpid() + 7 * next(_CLAIMS)) % span
     for k in range(span):
         domain = first + (start + k) % span
         handle = open(LOCK_DIR / f'{domain}.lock', 'w')  # noqa: SIM115 held while in use
