@@ -348,7 +348,7 @@ class ReactiveController:
         if self.ssm is not None:
             monitor = self._monitor(frame, query, obstacles, t)
             if monitor.scale <= 0.0:
-                return self._protective_stop(t, frame, theta_c, obstacles, links, ee, monitor,
+                return self._protective_stop(t, frame, theta_c, links, ee, monitor,
                                              flags, reason)
             self._stop_rotation = None
             if monitor.scale < 1.0:
@@ -452,7 +452,7 @@ class ReactiveController:
         return result.velocity, result
 
     def _protective_stop(self, t: float, frame: ControlFrame, theta_c: np.ndarray,
-                         obstacles: ObstacleSet | None, links: LinkRepulsion | None,
+                         links: LinkRepulsion | None,
                          ee: EndEffectorRepulsion | None, monitor: SsmOutput,
                          flags: StatusFlags, reason: str) -> ControlOutput:
         """Separation at or below S_p: the task stops (the reference restarts from the

@@ -409,6 +409,12 @@ class ObstacleMotion:
         return cls(None, None, z, z, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0),
                    np.zeros(0, dtype=bool), False)
 
+    @property
+    def max_confirmed_speed(self) -> float:
+        """Largest speed of a confirmed track (m/s), 0 without one."""
+        speeds = np.linalg.norm(self.velocity[self.confirmed], axis=1)
+        return float(speeds.max()) if speeds.size else 0.0
+
     def velocity_near(self, points: np.ndarray) -> NearestObstacle:
         """Velocity of the obstacle nearest each of the m query points (m x 3 or 3,).
 

@@ -468,10 +468,9 @@ def _tracking_status(out: ControlOutput | None, obstacles: ObstacleSet) -> Diagn
         status.message = 'no tracked obstacle set yet'
     else:
         confirmed = int(motion.confirmed.sum())
-        speeds = np.linalg.norm(motion.velocity[motion.confirmed], axis=1)
         status.message = f'{confirmed} confirmed tracks of {len(motion.ids)}'
         values.update({'tracks': len(motion.ids), 'tracks.confirmed': confirmed,
-                       'tracks.max_speed_m_s': float(speeds.max()) if len(speeds) else 0.0,
+                       'tracks.max_speed_m_s': motion.max_confirmed_speed,
                        'tracks.tentative_in_view': motion.tentative_in_view})
     esc = None if out is None else out.escape
     if esc is not None:

@@ -20,17 +20,10 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt
 import numpy as np
 
-DPI = 110
+from ._plots import save_figure
+
 COLOURS = {'none': 'tab:gray', 'paper': 'tab:blue', 'paper_escape': 'tab:orange',
            'full': 'tab:green'}
-
-
-def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
 
 
 def plot_summary(rows: Sequence[Mapping[str, Any]], variants: Sequence[str],
@@ -63,7 +56,7 @@ def plot_summary(rows: Sequence[Mapping[str, Any]], variants: Sequence[str],
     axes[-1].set_xticks(x)
     axes[-1].set_xticklabels(scenarios, rotation=35, ha='right', fontsize=8)
     fig.suptitle('dia10-eval: the scenario suite under each variant')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_clearance(series: Mapping[tuple[str, str], Mapping[str, Sequence[float]]],
@@ -93,4 +86,4 @@ def plot_clearance(series: Mapping[tuple[str, str], Mapping[str, Sequence[float]
     axes[0, 0].legend(fontsize=7)
     fig.supxlabel('t (s)')
     fig.supylabel('robot-people clearance (m, capped at 1)')
-    return _save(fig, path)
+    return save_figure(fig, path)

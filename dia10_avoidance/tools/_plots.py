@@ -28,7 +28,8 @@ _STYLES = ('-', '--', '-.')
 DPI = 110
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Lay out, write (PNG at DPI, parent folders made) and close a figure."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
@@ -63,7 +64,7 @@ def plot_path(runs: Runs, path: Path, title: str, targets: np.ndarray | None = N
     ax2.grid(True, alpha=0.3)
     ax2.legend(fontsize=8)
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_errors(runs: Runs, path: Path, title: str) -> Path:
@@ -89,7 +90,7 @@ def plot_errors(runs: Runs, path: Path, title: str) -> Path:
         ax.set_xlabel('t (s)')
         ax.grid(True, alpha=0.3)
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_controls(runs: Runs, path: Path, title: str, joints: Sequence[str]) -> Path:
@@ -106,4 +107,4 @@ def plot_controls(runs: Runs, path: Path, title: str, joints: Sequence[str]) -> 
     axes[0, 0].set_ylabel('u (rad/s)')
     axes[0, -1].legend(fontsize=7, ncol=2)
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)

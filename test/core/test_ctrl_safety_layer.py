@@ -42,6 +42,7 @@ def test_observe_tracks_a_moving_obstacle(robot, profile):
         obs = ctrl.observe(blob(np.array([1.6, 0.5, 1.0]) + v * t, seed=k), t)
     near = obs.motion.velocity_near(np.array([1.6, 0.0, 1.0]))
     np.testing.assert_allclose(near.velocity[0], v, atol=0.1)
+    assert obs.motion.max_confirmed_speed == pytest.approx(0.6, abs=0.1)
     # a stamp that goes back restarts the tracker instead of failing
     obs = ctrl.observe(blob([1.6, 0.5, 1.0]), 0.0)
     assert not obs.motion.confirmed.any()
