@@ -76,11 +76,11 @@ def test_record_a_real_node_to_sqlite_for_a_duration(ros, tmp_path):
     states = ros.subscribe(JointState, 'joint_states')
     states.wait(timeout=30.0, what='joint_states')
     proc = record(ros, 'joint_states', '/not_there', '-o', out, '--storage', 'sqlite3',
-                  '--compression', 'zstd', '--duration', '1.5', '--discovery-timeout', '2')
+                  '--compression', 'zstd', '--duration', '3', '--discovery-timeout', '2')
     assert proc.wait(timeout=60.0) == 0, proc.output()
     summary = last_json(proc)
     assert summary['missing'] == ['/not_there']
-    assert summary['stopped_by'] == '--duration 1.5 s'
+    assert summary['stopped_by'] == '--duration 3 s'
     # /joint_states may be listed too when its publisher is discovered after the 2 s wait
     assert re.search(r'no publisher of [^\n]*/not_there yet', proc.output()), proc.output()
     info = _bagio.bag_info(out, check=True)
@@ -88,7 +88,9 @@ def test_record_a_real_node_to_sqlite_for_a_duration(ros, tmp_path):
     assert info['compression']['mode'] == 'message'
     (topic,) = info['topics']
     assert topic['name'] == '/joint_states' and topic['type'] == 'sensor_msgs/msg/JointState'
-    assert topic['count'] == summary['topics']['/joint_states'] > 100  # 500 Hz for 1.5 s
+    # 500 Hz for 3 s; the publisher may be matched only a second or more into the run on a
+    # loaded machine (seen: 69 and 98 messages with a 1.5 s run)
+    assert topic['count'] == summary['topics']['/joint_states'] > 100
     assert topic['type_hash'] == _bagio.class_hash('sensor_msgs/msg/JointState')
     reader = _bagio.open_bag(out)
     try:
