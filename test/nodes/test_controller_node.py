@@ -61,9 +61,10 @@ def test_controller_and_mock_robot_reach_p0_hold_it_and_follow_a_new_goal(ros, r
     diags = ros.subscribe(DiagnosticArray, '/diagnostics')
     feed = CloudFeed(ros)
     robot_proc = ros.start('mock_robot', params_file=profile)
-    ctrl_proc = ros.start('controller', params_file=profile)
+    # The arm's start, before the controller moves it (the subscription can match late).
     start = states.wait(timeout=30.0, what='joint_states')
     assert np.linalg.norm(tool_position(robot, start) - P0) > 0.05
+    ctrl_proc = ros.start('controller', params_file=profile)
     status.wait(code_is(S.NORMAL), timeout=30.0, what='status NORMAL')
     near = states.wait(lambda m: np.linalg.norm(tool_position(robot, m) - P0) < 1e-3,
                        timeout=30.0, what='the tool at p0')
