@@ -23,10 +23,25 @@ At a way-point the person turns on the spot at ``turn_rate`` toward the next leg
 pause, first toward ``face`` if given), stands for the way-point's ``pause``, and goes on.
 Walking swings the legs and arms sinusoidally about the hips and shoulders, with phase
 2 pi s_total / stride and an amplitude proportional to the current speed (P3). A reach
-raises one arm toward a point in the base frame with a smooth-step weight over ``ramp``,
-holds it for ``duration`` and lowers it; the hand touches the point when it is within arm's
-length (two-link inverse kinematics with the elbow toward the floor), else the straight arm
-points at it (P4).
+raises one arm toward a point in the base frame over ``ramp``, holds it for ``duration`` and
+lowers it. The hand moves along the straight line from where it hangs to the point, with the
+smooth-step weight w(t) as the fraction of the way: human point-to-point reaching is nearly
+straight in hand space with a bell-shaped speed profile (Flash and Hogan, J. Neurosci. 5(7),
+1985). The point is reached when it is within arm's length, else the hand stops where the
+straight arm points at it; the elbow follows from two-link inverse kinematics with the elbow
+toward the floor (P4):
+
+    h(t) = h_rest + sum_i w_i(t) (h_i - h_rest) / max(1, sum_i w_i(t)),
+    h_i = s + min(|x_i - s|, l1 + l2) u_i,  u_i = (x_i - s) / |x_i - s|,
+    elbow = s + l1 (cos a u_h + sin a b),
+    cos a = (l1^2 + |h - s|^2 - l2^2) / (2 l1 |h - s|)                            (P4)
+
+with s the shoulder, x_i the targets of the reaches of that arm and w_i their weights (a
+reach that rises as the previous one falls, with the same ramp, moves the hand straight from
+one point to the next), u_h the unit vector from s to h and b the unit vector toward the
+floor (and a little behind the person) normal to u_h. (Blending the arm's directions instead
+swings the hand through an arc that overshoots a near target: it passed 8 cm beyond the
+tool, through the robot's wrist.)
 
 :func:`min_clearance` gives the least surface-to-surface distance between the robot's
 capsules and the people's (negative when they overlap), from the exact segment-segment
@@ -418,34 +433,34 @@ class Person:
         l1, l2 = UPPER_ARM * self.body.height, LOWER_ARM * self.body.height
         elbow_rest = shoulder + l1 * rest_dir
         hand_rest = elbow_rest + l2 * rest_dir
-        best, weight = None, 0.0
-        for reach in self.reaches:
-            if reach.arm == side:
-                w = reach.weight(t)
-                if w > weight:
-                    best, weight = reach, w
-        if best is None:
+        active = [(r, r.weight(t)) for r in self.reaches if r.arm == side]
+        active = [(r, w) for r, w in active if w > 0.0]
+        if not active:
             return elbow_rest, hand_rest
-        to_target = np.asarray(best.target, float) - shoulder
-        dist = float(np.linalg.norm(to_target))
-        u = to_target / dist if dist > 1e-9 else rest_dir
-        reach_len = min(max(dist, abs(l1 - l2) + 1e-6), l1 + l2)
-        bend = down - np.dot(down, u) * u  # elbow toward the floor
-        if np.linalg.norm(bend) < 1e-6:
-            bend = rot[:, 0] - np.dot(rot[:, 0], u) * u
-        bend /= np.linalg.norm(bend)
-        cos_a = (l1 * l1 + reach_len * reach_len - l2 * l2) / (2.0 * l1 * reach_len)
+        # (P4): straight in hand space; reaches that overlap in time add up (one falling as the
+        # next rises with the same ramp moves the hand straight from one point to the next).
+        scale = 1.0 / max(1.0, sum(w for _, w in active))
+        hand = hand_rest.copy()
+        for reach, weight in active:
+            to_target = np.asarray(reach.target, float) - shoulder
+            dist = float(np.linalg.norm(to_target))
+            u = to_target / dist if dist > 1e-9 else rest_dir
+            hand_reach = shoulder + min(dist, l1 + l2) * u
+            hand += scale * weight * (hand_reach - hand_rest)
+        to_hand = hand - shoulder
+        span = float(np.linalg.norm(to_hand))
+        u_h = to_hand / span if span > 1e-9 else rest_dir
+        span = min(max(span, abs(l1 - l2) + 1e-6), l1 + l2)
+        hand = shoulder + span * u_h
+        # The elbow toward the floor and a little behind: defined (and continuous) from the
+        # hanging arm (bend backward) to the arm held out forward (bend down).
+        ref = down - 0.25 * rot[:, 0]
+        bend = ref - np.dot(ref, u_h) * u_h
+        norm = float(np.linalg.norm(bend))
+        bend = bend / norm if norm > 1e-9 else rot[:, 0]
+        cos_a = (l1 * l1 + span * span - l2 * l2) / (2.0 * l1 * span)
         alpha = math.acos(min(1.0, max(-1.0, cos_a)))
-        elbow_reach = shoulder + l1 * (math.cos(alpha) * u + math.sin(alpha) * bend)
-        hand_reach = shoulder + reach_len * u
-
-        def blend(v0: np.ndarray, v1: np.ndarray) -> np.ndarray:
-            mix = (1.0 - weight) * v0 + weight * v1
-            n = np.linalg.norm(mix)
-            return mix / n if n > 1e-9 else v1 / np.linalg.norm(v1)
-
-        elbow = shoulder + l1 * blend(elbow_rest - shoulder, elbow_reach - shoulder)
-        hand = elbow + l2 * blend(hand_rest - elbow_rest, hand_reach - elbow_reach)
+        elbow = shoulder + l1 * (math.cos(alpha) * u_h + math.sin(alpha) * bend)
         return elbow, hand
 
 

@@ -228,6 +228,50 @@ def test_reaching_puts_the_hand_on_a_target_within_reach_and_points_at_one_beyon
     assert pm.Reach(start=1.0, ramp=0.5, duration=2.0).weight(1.25) == pytest.approx(0.5)
 
 
+def _distance_to_segment(points, a, b):
+    ab = b - a
+    s = np.clip((points - a) @ ab / (ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(points - (a + s[:, None] * ab), axis=1)
+
+
+def test_the_hand_moves_straight_to_a_near_target_and_never_beyond_it():
+    """(P4): the hand path is the segment from the hanging hand to the target (the arc of the
+    earlier model overshot a near target by 8 cm), and the elbow stays below the shoulder."""
+    target = np.array([1.55, 0.45, 1.25])  # close to the chest: the elbow bends a lot
+    p = pm.person_from_dict({'path': [[2.0, 0.5]], 'face': [0.0, 0.5], 'reach': [
+        {'arm': 'right', 'start': 1.0, 'ramp': 0.6, 'duration': 1.0, 'target': list(target)}]})
+    rest_hand = parts(p.capsules(0.5))['lower_arm_right'][1]
+    times = np.arange(1.0, 3.2, 0.01)
+    caps = [parts(p.capsules(t)) for t in times]
+    hands = np.array([c['lower_arm_right'][1] for c in caps])
+    assert _distance_to_segment(hands, rest_hand, target).max() < 1e-9
+    toward = (target - rest_hand) / np.linalg.norm(target - rest_hand)
+    assert ((hands - rest_hand) @ toward).max() <= np.linalg.norm(target - rest_hand) + 1e-9
+    for c in caps:
+        shoulder, elbow, _ = c['upper_arm_right']
+        assert elbow[2] < shoulder[2]
+        a, b, _ = c['lower_arm_right']
+        assert np.linalg.norm(b - a) == pytest.approx(pm.LOWER_ARM * H)
+
+
+def test_a_reach_that_rises_as_the_previous_one_falls_moves_the_hand_between_the_targets():
+    """Two reaches of one arm with the same ramp, the second starting as the first falls:
+    the hand goes straight from the first target to the second, continuously."""
+    first, second = np.array([1.6, 0.45, 1.7]), np.array([1.5, 0.5, 1.2])
+    p = pm.person_from_dict({'path': [[2.0, 0.5]], 'face': [0.0, 0.5], 'reach': [
+        {'arm': 'right', 'start': 1.0, 'ramp': 0.5, 'duration': 0.5, 'target': list(first)},
+        {'arm': 'right', 'start': 2.0, 'ramp': 0.5, 'duration': 0.5, 'target': list(second)}]})
+    np.testing.assert_allclose(parts(p.capsules(1.75))['lower_arm_right'][1], first,
+                               atol=1e-9)
+    np.testing.assert_allclose(parts(p.capsules(2.75))['lower_arm_right'][1], second,
+                               atol=1e-9)
+    between = np.array([parts(p.capsules(t))['lower_arm_right'][1]
+                        for t in np.arange(2.0, 2.5, 0.01)])
+    assert _distance_to_segment(between, first, second).max() < 1e-9
+    hands = np.array([p.capsules(t).b[5] for t in np.arange(0.9, 3.7, 0.01)])
+    assert np.linalg.norm(np.diff(hands, axis=0), axis=1).max() < 0.05
+
+
 # crowds, clearance to the robot, descriptions ------------------------------------------
 
 def test_a_crowd_concatenates_people_and_its_clearance_to_the_robot_is_exact(robot):
