@@ -32,6 +32,19 @@ def open_udp(address: str, port: int) -> socket.socket:
     return sock
 
 
+def free_udp_ports(count: int, address: str = '127.0.0.1') -> list[int]:
+    """``count`` UDP ports that were free on ``address`` a moment ago (the kernel picks them;
+    for tests and benchmarks, which bind loopback only)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
+    try:
+        for s in socks:
+            s.bind((address, 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
 class DatagramReceiver:
     """Calls ``handler(data, (address, port), t_monotonic)`` for every datagram received."""
 

@@ -22,7 +22,6 @@ import math
 import os
 from pathlib import Path
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -32,6 +31,7 @@ import time
 import yaml
 
 from dia10_avoidance.core.resources import resolve
+from dia10_avoidance.nodes._io_support import free_udp_ports
 from dia10_avoidance.tools._ros_domain import claim_domain as _claim_domain
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -52,17 +52,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='authenticate with HMAC-SHA256 (a random key in the environment)')
     parser.add_argument('--profile', default='package://dia10_avoidance/config/dia10.yaml',
                         help='base profile (default: the shipped config/dia10.yaml)')
-
-
-def _free_ports(count: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
-    try:
-        for s in socks:
-            s.bind(('127.0.0.1', 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -138,7 +127,7 @@ def run(args: argparse.Namespace) -> dict:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
-    host_port, robot_port = _free_ports(2)
+    host_port, robot_port = free_udp_ports(2)
     window = max(10, int(args.duration * args.rate))
     domain, lock = _claim_domain()
     tmp = Path(tempfile.mkdtemp(prefix='dia10_bench_io_'))

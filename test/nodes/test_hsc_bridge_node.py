@@ -21,6 +21,7 @@ from std_srvs.srv import SetBool
 
 from dia10_avoidance.core.hsc_protocol import HscCodec, StatePacket, new_session
 from dia10_avoidance.core.robot_config import DIA10_JOINTS, DIA10_START
+from dia10_avoidance.nodes._io_support import free_udp_ports
 
 pytestmark = pytest.mark.ros
 CMD = 'forward_velocity_controller/commands'
@@ -31,20 +32,8 @@ BRIDGE, ROBOT = 'hsc_bridge: link', 'mock_nx100: robot'
 TORSO_VMAX = math.radians(133)
 
 
-def free_ports(count: int) -> list[int]:
-    """Ports that were free on 127.0.0.1 a moment ago (the kernel picks them)."""
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
-    try:
-        for s in socks:
-            s.bind(('127.0.0.1', 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
 def link_profile(ros, bridge: dict | None = None, nx: dict | None = None) -> tuple:
-    host_port, robot_port = free_ports(2)
+    host_port, robot_port = free_udp_ports(2)
     path = ros.profile({
         'hsc_bridge': {'local_port': host_port, 'robot_port': robot_port,
                        'diagnostics_period': 0.2, **(bridge or {})},
@@ -297,7 +286,7 @@ def test_loss_reordering_and_duplicates_are_survived_and_accounted_exactly(ros):
 
 
 def test_forged_state_packets_are_rejected_and_robot_silence_is_a_fault(ros):
-    host_port, robot_port, foreign_port = free_ports(3)
+    host_port, robot_port, foreign_port = free_udp_ports(3)
     profile = ros.profile({'hsc_bridge': {
         'local_port': host_port, 'robot_port': robot_port, 'key_env': 'DIA10_TEST_KEY',
         'diagnostics_period': 0.2, 'robot_timeout': 0.1}})

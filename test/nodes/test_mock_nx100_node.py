@@ -28,22 +28,12 @@ from dia10_avoidance.core.hsc_protocol import (
     seal,
 )
 from dia10_avoidance.core.robot_config import DIA10_START
+from dia10_avoidance.nodes._io_support import free_udp_ports
 
 pytestmark = pytest.mark.ros
 N = 8
 ROBOT = 'mock_nx100: robot'
 KEY = b'mock-nx100-test-key-0123456789ab'
-
-
-def free_ports(count: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
-    try:
-        for s in socks:
-            s.bind(('127.0.0.1', 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 def robot_values(msg: DiagnosticArray) -> dict[str, str] | None:
@@ -128,7 +118,7 @@ class Host:
 
 
 def start_robot(ros, key_file: str = '', **params) -> tuple:
-    host_port, robot_port = free_ports(2)
+    host_port, robot_port = free_udp_ports(2)
     profile = ros.profile({'mock_nx100': {'bind_port': robot_port, 'peer_port': host_port,
                                           'diagnostics_period': 0.2, 'key_file': key_file,
                                           **params}})
@@ -179,7 +169,7 @@ def test_forged_stale_and_duplicate_commands_are_rejected_and_never_move_the_arm
     key_file.write_bytes(KEY)
     diag = ros.subscribe(DiagnosticArray, '/diagnostics')
     host, proc, first = start_robot(ros, key_file=str(key_file))
-    foreign_port = free_ports(1)[0]
+    foreign_port = free_udp_ports(1)[0]
     other_port = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     other_port.bind(('127.0.0.1', foreign_port))
     other_addr = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -259,7 +249,7 @@ def test_injected_command_faults_are_counted_exactly(ros):
 
 
 def test_killing_the_bridge_lets_the_robot_watchdog_ramp_to_rest(ros):
-    host_port, robot_port = free_ports(2)
+    host_port, robot_port = free_udp_ports(2)
     profile = ros.profile({
         'hsc_bridge': {'local_port': host_port, 'robot_port': robot_port},
         'mock_nx100': {'bind_port': robot_port, 'peer_port': host_port,
