@@ -55,6 +55,8 @@ from . import _ros_domain
 from .bringup import Bringup, bringup_section, check_installed, profile_path
 
 NS = 1_000_000_000
+LOOP_DIAGNOSTICS = 'controller: control loop'
+DIAGNOSTICS_WAIT = 3.0  # s, longest wait after the run for the controller's loop diagnostics
 DEFAULT_SCENARIO = 'package://dia10_avoidance/scenarios/demo_exp1.yaml'
 
 
@@ -105,6 +107,7 @@ class Recording:
         self.status: list[tuple[int, int]] = []  # (receipt ns, code)
         self.obstacles: list[tuple[int, int]] = []  # (stamp ns, points)
         self.diagnostics: dict[str, dict[str, str]] = {}  # newest values per status name
+        self.diagnostics_ns: dict[str, int] = {}  # receipt time of the newest, per name
 
     def scenario_time(self, ns: int | float) -> float:
         return (ns - (self.start_ns or 0)) / NS
@@ -203,6 +206,7 @@ class DdsRecorder:
         with self.rec.lock:
             for status in msg.status:
                 self.rec.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+                self.rec.diagnostics_ns[status.name] = time.time_ns()
 
     def _on_points(self, msg) -> None:
         with self.rec.lock:
@@ -347,7 +351,7 @@ def summarise(rec: Recording, model: RobotModel, robot_joints: Sequence[str], cr
         series['obs_t'], series['obs_n'] = to, n
         out['obstacle_frames'] = int(np.count_nonzero((to >= 0) & (to <= duration)))
         out['obstacle_points_max'] = int(n.max())
-    ctrl = diags.get('controller: control loop', {})
+    ctrl = diags.get(LOOP_DIAGNOSTICS, {})
     out['controller_loop'] = {key: _diag_float(ctrl, f'loop.{key}') for key in (
         'cycles', 'overruns', 'period_p50_ms', 'period_p99_ms', 'period_max_ms',
         'period_error_ms_p50', 'period_error_ms_p99', 'period_error_ms_max', 'late_cycles',
@@ -509,6 +513,15 @@ def _watch(rec: Recording, bringup: Bringup, args: argparse.Namespace, say, resu
             state = ControllerStatus(code).name if code is not None else 'no status yet'
             say(f't = {elapsed:5.1f} s  controller {state}, {n} joint samples')
             next_report += 5.0
+        time.sleep(0.05)
+    # The loop figures come from the controller's diagnostics: wait (bounded) for one that
+    # covers the whole run (on a loaded machine the last one may not have arrived yet).
+    done_ns = time.time_ns()
+    wait_until = time.monotonic() + DIAGNOSTICS_WAIT
+    while time.monotonic() < wait_until and not bringup.stop_reason:
+        with rec.lock:
+            if rec.diagnostics_ns.get(LOOP_DIAGNOSTICS, 0) >= done_ns:
+                break
         time.sleep(0.05)
     recorder = result.get('bag_recorder')
     if recorder is not None:  # close the bag while the nodes still publish
