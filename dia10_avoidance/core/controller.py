@@ -45,13 +45,21 @@ from scipy.spatial import cKDTree
 
 from .control_points import ControlFrame, ControlPoints
 from .controller_config import ControllerConfig
-from .controller_status import ControllerStatus, StatusFlags, status_of
-from .ee_repulsion import EndEffectorRepulsion, ee_repulsion
+from .controller_status import ControllerStatus, StatusFlags
+from .controller_status import status_of as _status_of
+from .ee_repulsion import EndEffectorRepulsion
 from .escape import EscapeResult, RepulsionRateFilter, escape
 from .joint_weights import JointWeights
 from .kinematics import RobotModel, quaternion_to_matrix
-from .link_repulsion import LinkRepulsion, link_repulsion
-from .motion_limits import LimitedCommand, MotionLimits, limit_command, ramp_to_zero
+from .link_repulsion import LinkRepulsion
+from .motion_limits import (
+    LimitedCommand,
+    MotionLimits,
+    limit_command,
+    limit_command_compiled,
+    ramp_to_zero,
+)
+from .obstacle_fields import KERNEL_AVAILABLE, obstacle_fields, warm_up
 from .obstacle_tracking import ObstacleMotion, ObstacleTracker
 from .obstacles import ObstacleSet
 from .params import ConfigError
@@ -60,6 +68,16 @@ from .pseudo_inverse import weighted_pseudo_inverse
 from .references import PathLimits, PoseSample, ReferenceGenerator
 from .ssm import SsmMonitor, SsmOutput
 from .yielding import YieldingOffset
+
+_STATUS: dict[int, ControllerStatus] = {}
+
+
+def status_of(flags: StatusFlags) -> ControllerStatus:
+    """controller_status.status_of, remembered per set of flags (it costs 10 us a cycle)."""
+    code = _STATUS.get(int(flags))
+    if code is None:
+        code = _STATUS[int(flags)] = _status_of(flags)
+    return code
 
 
 def _nan3() -> np.ndarray:
@@ -137,6 +155,21 @@ class ReactiveController:
         if cfg.ee_avoidance:
             reach.append(cfg.ee_rho)
         self._reach = max(reach) if reach else 0.0
+        self._link_field = ((cfg.link_gain, cfg.link_eta_lim, cfg.obstacles.min_distance)
+                            if cfg.link_avoidance else None)
+        self._ee_field = (cfg.ee_v_max, cfg.ee_rho, cfg.ee_b) if cfg.ee_avoidance else None
+        # The obstacle part and the limits by the compiled kernels (obstacle_fields.py,
+        # motion_limits.py; False: their numpy references), compiled or loaded from the
+        # cache here, never inside the loop.
+        self.kernel = KERNEL_AVAILABLE
+        if self.kernel:
+            if self._reach > 0.0:
+                warm_up(self.points, self.points.evaluate(self.q_template), self._reach,
+                        self._link_field, self._ee_field)
+            zero = np.zeros(self.n)
+            theta = self.robot.controlled(self.q_template)
+            limit_command_compiled(zero, zero, zero, zero, theta, self.period, self.limits,
+                                   1.0, zero)
         # Obstacle velocities for the escape law and the monitor: the tracker is touched
         # only by observe() (the cloud thread); step() reads the frozen ObstacleMotion.
         self.tracker = (ObstacleTracker(cfg.tracking)
@@ -334,14 +367,8 @@ class ReactiveController:
         ee = None
         query = np.vstack([frame.centres, frame.tool_position[None]])
         if obstacles is not None and len(obstacles) and self._reach > 0.0:
-            dist, near = obstacles.nearest(query, self._reach)
-            if cfg.link_avoidance:
-                links = link_repulsion(self.points, frame, dist[:-1], near[:-1],
-                                       cfg.link_gain, cfg.link_eta_lim,
-                                       cfg.obstacles.min_distance)
-            if cfg.ee_avoidance:
-                ee = ee_repulsion(frame.tool_position, dist[-1], near[-1], cfg.ee_v_max,
-                                  cfg.ee_rho, cfg.ee_b)
+            links, ee = obstacle_fields(self.points, frame, obstacles, self._reach,
+                                        self._link_field, self._ee_field, self.kernel, query)
         if (links is not None and links.active) or (ee is not None and ee.active):
             flags |= StatusFlags.AVOIDING
         monitor = None
@@ -423,8 +450,9 @@ class ReactiveController:
     def _limit(self, u_task: np.ndarray, u_null: np.ndarray, theta_c: np.ndarray,
                speed: float, flags: StatusFlags, null_projected: np.ndarray | None = None):
         """Step 8 (motion_limits.py); the result becomes the previous command."""
-        limited = limit_command(u_task, u_null, self._task_prev, self._null_prev, theta_c,
-                                self.period, self.limits, speed, null_projected)
+        limit = limit_command_compiled if self.kernel else limit_command
+        limited = limit(u_task, u_null, self._task_prev, self._null_prev, theta_c,
+                        self.period, self.limits, speed, null_projected)
         up, down = self.limits.room(theta_c)
         margin = self.limits.margin
         if ((np.minimum(up, down) <= margin).any() or limited.clamped.any()

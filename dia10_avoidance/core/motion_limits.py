@@ -21,13 +21,20 @@ d_i^- = theta_i - theta_min,i - margin the room left to each (soft) limit:
    its soft limit (theta + u dt <= theta_max - margin), whatever the previous command.
 
 Units: rad, rad/s, rad/s^2, s.
+
+:func:`limit_command` is the numpy reference; :func:`limit_command_compiled` computes the
+same in one numba kernel (compiled.py), for the control loop (tested to 1e-12).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
+
+from .compiled import AVAILABLE as KERNEL_AVAILABLE
+from .compiled import compiled
 
 
 @dataclass(frozen=True)
@@ -125,6 +132,95 @@ def limit_command(u_task: np.ndarray, u_null: np.ndarray, prev_task: np.ndarray,
     # What step 4 took off counts against the task part, so the parts add up to u.
     return LimitedCommand(clamped_u, task + (clamped_u - u), null, s_task, s_null,
                           min(s_a, s_n), clamped_u != u, bound)
+
+
+def limit_command_compiled(u_task: np.ndarray, u_null: np.ndarray, prev_task: np.ndarray,
+                           prev_null: np.ndarray, theta: np.ndarray, dt: float,
+                           limits: MotionLimits, speed_scale: float = 1.0,
+                           prev_null_projected: np.ndarray | None = None) -> LimitedCommand:
+    """:func:`limit_command` by the compiled kernel (the numpy one where numba is missing)."""
+    if not KERNEL_AVAILABLE:
+        return limit_command(u_task, u_null, prev_task, prev_null, theta, dt, limits,
+                             speed_scale, prev_null_projected)
+    soft, two_a = limits._soft
+    projected = prev_null_projected is not None
+    u, task, null, s_task, s_null, s_acc, clamped, bound = _limit_kernel(
+        u_task, u_null, prev_task, prev_null, theta, float(dt), soft, two_a,
+        limits.max_velocity, limits.max_acceleration, float(speed_scale),
+        prev_null_projected if projected else prev_null, projected)
+    return LimitedCommand(u, task, null, s_task, s_null, s_acc, clamped, bound)
+
+
+@compiled
+def _limit_kernel(u_task, u_null, prev_task, prev_null, theta, dt, soft, two_a, max_velocity,
+                  max_acceleration, speed_scale, projected, has_projected):  # pragma: no cover
+    """Steps 1-4 as limit_command, joint by joint (``projected`` read if ``has_projected``)."""
+    n = u_task.shape[0]
+    lo = np.empty(n)
+    hi = np.empty(n)
+    any_null = False
+    for i in range(n):  # step 1
+        v = speed_scale * max_velocity[i]
+        up = max(soft[0, i] - theta[i], 0.0)
+        down = max(soft[1, i] + theta[i], 0.0)
+        hi[i] = min(min(v, up / dt), math.sqrt(two_a[i] * up))
+        lo[i] = -min(min(v, down / dt), math.sqrt(two_a[i] * down))
+        if u_null[i] != 0.0:
+            any_null = True
+    s_task = 1.0  # step 2, largest_step from 0
+    for i in range(n):
+        st = u_task[i]
+        if st > 0.0:
+            if st * s_task > hi[i]:
+                s_task = hi[i] / st
+        elif st < 0.0 and st * s_task < lo[i]:
+            s_task = lo[i] / st
+    s_task = max(0.0, s_task)
+    base = s_task * u_task
+    s_null = 0.0
+    if any_null:
+        s_null = 1.0
+        for i in range(n):
+            st = u_null[i]
+            if st > 0.0:
+                if st * s_null > hi[i] - base[i]:
+                    s_null = (hi[i] - base[i]) / st
+            elif st < 0.0 and st * s_null < lo[i] - base[i]:
+                s_null = (lo[i] - base[i]) / st
+        s_null = max(0.0, s_null)
+    budget = max_acceleration * dt  # step 3, the task first
+    task, s_a = _blend_kernel(prev_task, base, budget)
+    left = np.maximum(budget - np.abs(task - prev_task), 0.0)
+    start = prev_null
+    if has_projected:
+        start, _ = _blend_kernel(prev_null, projected, left)
+        left = np.maximum(left - np.abs(start - prev_null), 0.0)
+    null, s_n = _blend_kernel(start, s_null * u_null, left)
+    u = task + null
+    clamped_u = np.minimum(np.maximum(u, lo), hi)  # step 4
+    clamped = np.empty(n, dtype=np.bool_)
+    bound = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        clamped[i] = clamped_u[i] != u[i]
+        v = speed_scale * max_velocity[i]
+        wanted = u_task[i] + u_null[i]
+        bound[i] = (hi[i] < v and wanted > hi[i]) or (lo[i] > -v and wanted < lo[i])
+    return (clamped_u, task + (clamped_u - u), null, s_task, s_null, min(s_a, s_n), clamped,
+            bound)
+
+
+@compiled
+def _blend_kernel(start, target, budget):  # pragma: no cover - compiled
+    """_blend, compiled."""
+    delta = target - start
+    s = 1.0
+    for i in range(start.shape[0]):
+        size = abs(delta[i])
+        if size * s > budget[i]:
+            s = budget[i] / size
+    if s >= 1.0:
+        return target.copy(), 1.0
+    return start + s * delta, s
 
 
 def _blend(start: np.ndarray, target: np.ndarray, budget: np.ndarray) -> tuple[np.ndarray, float]:

@@ -1,0 +1,251 @@
+"""The obstacle part of one control cycle, fused: nearest points, eq. (16-17), eq. (18-21).
+
+:func:`obstacle_fields` gives the link fields (:class:`~.link_repulsion.LinkRepulsion`, eq.
+16-17 with the distance gradients of Steps 1-6) and the end-effector field
+(:class:`~.ee_repulsion.EndEffectorRepulsion`, eq. 18-21) of the control spheres and the tool
+point at one configuration, from the obstacle set's index. Two paths compute the same thing:
+
+- the reference (``kernel=False``): :meth:`~.obstacles.ObstacleSet.nearest`, then
+  :func:`~.link_repulsion.link_repulsion` and :func:`~.ee_repulsion.ee_repulsion`, in numpy;
+- the compiled kernel (``kernel=True``, the controller's default when numba is installed):
+  the same maths in two numba functions around the one cKDTree query of the cycle, the
+  bounding-sphere filter of the (point, obstacle) pairs before it and everything after it.
+  About 80 small numpy calls become two compiled calls, which is most of the obstacle
+  part's cost at 500 Hz (each numpy call costs a microsecond or more before it computes
+  anything, and more when the cache is cold just after a new cloud). The tests check that
+  both paths agree to 1e-12 on random inputs (test/core/test_ctrl_obstacle_fields.py).
+
+The kernels are compiled once (``cache=True`` keeps the machine code in __pycache__ for the
+next process) and :func:`warm_up` runs them at controller construction, so no compilation
+ever happens inside the control loop. Without numba the reference path runs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .compiled import AVAILABLE as KERNEL_AVAILABLE
+from .compiled import compiled as _compiled
+from .control_points import ControlFrame, ControlPoints
+from .ee_repulsion import EndEffectorRepulsion, ee_repulsion
+from .link_repulsion import LinkRepulsion, link_repulsion
+from .obstacles import _LABEL_SPACING, ObstacleSet
+
+
+def obstacle_fields(points: ControlPoints, frame: ControlFrame, obstacles: ObstacleSet,
+                    reach: float, link: tuple[float, float, float] | None,
+                    ee: tuple[float, float, float] | None, kernel: bool = KERNEL_AVAILABLE,
+                    query: np.ndarray | None = None
+                    ) -> tuple[LinkRepulsion | None, EndEffectorRepulsion | None]:
+    """The link and end-effector fields of one cycle (None for a field that is off).
+
+    ``reach`` (m, below 1e5): the range of the nearest-point query; ``link``: (gain k_LO,
+    eta_lim in m, min_distance in m) of eq. (16-17) or None; ``ee``: (v_max in m/s, rho in
+    m, b) of eq. (19) or None. ``obstacles`` holds at least one obstacle. ``query``: the
+    sphere centres with the tool point below them ((m + 1) x 3, m), from ``frame`` when
+    not given.
+    """
+    if query is None:
+        query = np.vstack([frame.centres, frame.tool_position[None]])
+    if not kernel:
+        return _reference(points, frame, obstacles, query, reach, link, ee)
+    if not reach < 0.1 * _LABEL_SPACING:
+        raise ValueError(f'max_distance {reach} m is not below {0.1 * _LABEL_SPACING:g} m')
+    index = obstacles.index
+    pairs, rows, cols = _reach_pairs(query, index.centres, index.radii, index.labels, reach)
+    if rows.shape[0]:
+        d, idx = index.tree.query(pairs, k=1, distance_upper_bound=reach)
+    else:
+        d, idx = _NO_DISTANCES, _NO_INDICES
+    link_on = link is not None
+    gain, eta_lim, min_distance = link if link_on else (1.0, 1.0, 0.0)
+    ee_on = ee is not None
+    v_max, rho, b = ee if ee_on else (1.0, 1.0, 1.0)
+    (sigma, clearance, active, spheres, near, eta, f_r, f_t, tool_clearance,
+     tool_points) = _fields(query, rows, cols, d, idx.astype(np.int64, copy=False),
+                            index.padded, index.radii.shape[0], points.radii,
+                            points.link_groups_filled, frame._world_jacobian, frame._mask,
+                            link_on, gain, eta_lim, min_distance, ee_on, v_max, rho, b)
+    links = (LinkRepulsion(sigma, clearance, active, spheres, near, eta,
+                           (gain, eta_lim, min_distance)) if link_on else None)
+    ee_out = (EndEffectorRepulsion(f_r, f_t, tool_clearance, tool_points) if ee_on else None)
+    return links, ee_out
+
+
+def _reference(points: ControlPoints, frame: ControlFrame, obstacles: ObstacleSet,
+               query: np.ndarray, reach: float, link: tuple[float, float, float] | None,
+               ee: tuple[float, float, float] | None
+               ) -> tuple[LinkRepulsion | None, EndEffectorRepulsion | None]:
+    """The numpy path (the reference of the kernel)."""
+    dist, near = obstacles.nearest(query, reach)
+    links = None if link is None else link_repulsion(points, frame, dist[:-1], near[:-1],
+                                                     *link)
+    ee_out = None if ee is None else ee_repulsion(frame.tool_position, dist[-1], near[-1],
+                                                  *ee)
+    return links, ee_out
+
+
+def warm_up(points: ControlPoints, frame: ControlFrame, reach: float,
+            link: tuple[float, float, float] | None,
+            ee: tuple[float, float, float] | None) -> None:
+    """Compile (or load from the cache) the kernels for the argument types of the loop: one
+    call with an obstacle in range of every control point and one out of range of all."""
+    if not KERNEL_AVAILABLE:
+        return
+    tool = frame.tool_position
+    for offset in (0.5 * min(reach, 0.1), 10.0 * reach + 10.0):
+        cloud = tool + np.array([[offset, 0.0, 0.0], [offset, offset, 0.0]])
+        obstacles = ObstacleSet.build(cloud, 0.0, 0.5 * max(offset, 1e-3), 4)
+        obstacle_fields(points, frame, obstacles, reach, link, ee, kernel=True)
+
+
+_NO_DISTANCES = np.zeros(0)
+_NO_INDICES = np.zeros(0, dtype=np.int64)
+
+
+@_compiled
+def _reach_pairs(query, centres, radii, labels, reach):  # pragma: no cover - compiled
+    """The (query point, obstacle) pairs whose bound (the obstacle's bounding sphere) is in
+    ``reach``, in row-major order, as 4-D points of the index (obstacles.py, step 4)."""
+    m, k = query.shape[0], centres.shape[0]
+    rows = np.empty(m * k, dtype=np.int64)
+    cols = np.empty(m * k, dtype=np.int64)
+    count = 0
+    for i in range(m):
+        for j in range(k):
+            dx = query[i, 0] - centres[j, 0]
+            dy = query[i, 1] - centres[j, 1]
+            dz = query[i, 2] - centres[j, 2]
+            bound = reach + radii[j]
+            if dx * dx + dy * dy + dz * dz <= bound * bound:
+                rows[count] = i
+                cols[count] = j
+                count += 1
+    pairs = np.empty((count, 4))
+    for a in range(count):
+        pairs[a, 0] = query[rows[a], 0]
+        pairs[a, 1] = query[rows[a], 1]
+        pairs[a, 2] = query[rows[a], 2]
+        pairs[a, 3] = labels[cols[a]]
+    return pairs, rows[:count], cols[:count]
+
+
+@_compiled
+def _fields(query, rows, cols, d, idx, padded, k, radii, groups, world, mask,
+            link_on, gain, eta_lim, min_distance, ee_on, v_max, rho, b):  # pragma: no cover
+    """Eq. (16-17) and (18-21) from the tree's answers ``d``, ``idx`` for the pairs ``rows``,
+    ``cols`` (the last query row is the tool point), as link_repulsion and ee_repulsion."""
+    m = query.shape[0] - 1  # spheres
+    n = world.shape[1]
+    dist = np.full((m + 1, k), np.inf)
+    near_idx = np.full((m + 1, k), padded.shape[0] - 1)  # the NaN row: none in range
+    for a in range(rows.shape[0]):
+        dist[rows[a], cols[a]] = d[a]
+        near_idx[rows[a], cols[a]] = idx[a]
+    # eq. (16-17): per link and obstacle the link's sphere with the smallest eta' acts
+    n_links, width = groups.shape
+    sigma = np.zeros(n)
+    clearance = np.full(n_links, np.inf)
+    best = np.empty((n_links, k), dtype=np.int64)
+    link_eta = np.empty((n_links, k))
+    count = 0
+    if link_on:
+        for li in range(n_links):
+            for kj in range(k):
+                s0 = groups[li, 0]
+                e0 = dist[s0, kj] - radii[s0]
+                for c in range(1, width):
+                    s = groups[li, c]
+                    e = dist[s, kj] - radii[s]
+                    if e < e0:
+                        e0 = e
+                        s0 = s
+                best[li, kj] = s0
+                link_eta[li, kj] = e0
+                if e0 < clearance[li]:
+                    clearance[li] = e0
+                if e0 <= eta_lim:
+                    count += 1
+    active = np.empty((count, 2), dtype=np.int64)
+    spheres = np.empty(count, dtype=np.int64)
+    near = np.empty((count, 3))
+    eta = np.empty(count)
+    g = np.empty(6)
+    a = 0
+    if link_on:
+        for li in range(n_links):
+            for kj in range(k):
+                e = link_eta[li, kj]
+                if not e <= eta_lim:
+                    continue
+                s = best[li, kj]
+                active[a, 0] = li
+                active[a, 1] = kj
+                spheres[a] = s
+                eta[a] = e
+                p = padded[near_idx[s, kj]]
+                near[a] = p
+                dx = query[s, 0] - p[0]
+                dy = query[s, 1] - p[1]
+                dz = query[s, 2] - p[2]
+                norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+                ok = norm > 1e-9
+                scale = norm if ok else 1.0
+                nx, ny, nz = dx / scale, dy / scale, dz / scale
+                ef = max(e, min_distance)
+                slope = -gain / (ef * ef) * (1.0 / ef - 1.0 / eta_lim) if ef <= eta_lim else 0.0
+                slope = slope * (1.0 if ok else 0.0)
+                # grad eta = mask * ([n, c x n] . the WORLD columns) (control_points.py)
+                cx, cy, cz = query[s, 0], query[s, 1], query[s, 2]
+                g[0], g[1], g[2] = nx, ny, nz
+                g[3] = cy * nz - cz * ny
+                g[4] = cz * nx - cx * nz
+                g[5] = cx * ny - cy * nx
+                for j in range(n):
+                    acc = 0.0
+                    for r in range(6):
+                        acc += g[r] * world[r, j]
+                    sigma[j] += slope * (mask[s, j] * acc)
+                a += 1
+    # eq. (18-21) at the tool point, the obstacles in K order
+    f_r = np.zeros(3)
+    f_t = np.zeros(3)
+    hits = 0
+    tool_clearance = np.inf
+    if ee_on:
+        for kj in range(k):
+            if dist[m, kj] <= rho:
+                hits += 1
+    tool_points = np.empty((hits, 3))
+    if ee_on:
+        d_min = np.inf
+        h = 0
+        for kj in range(k):
+            dk = dist[m, kj]
+            if dk < tool_clearance:
+                tool_clearance = dk
+            if not dk <= rho:
+                continue
+            p = padded[near_idx[m, kj]]
+            tool_points[h] = p
+            h += 1
+            if dk < d_min:
+                d_min = dk
+            if not dk > 1e-9:
+                continue
+            x = min((2.0 / rho * b) * dk - b, 700.0)
+            mag = v_max / (1.0 + math.exp(x))  # eq. (19)
+            for r in range(3):
+                f_t[r] += mag * ((query[m, r] - p[r]) / dk)
+        if hits:
+            tool_clearance = d_min
+            norm = math.sqrt(f_t[0] * f_t[0] + f_t[1] * f_t[1] + f_t[2] * f_t[2])
+            if norm >= 1e-12:  # eq. (19) at the nearest obstacle
+                scale = (v_max / (1.0 + math.exp(min((2.0 * d_min / rho - 1.0) * b, 700.0)))
+                         / norm)
+                for r in range(3):
+                    f_r[r] = scale * f_t[r]
+    return (sigma, clearance, active, spheres, near, eta, f_r, f_t, tool_clearance,
+            tool_points)
