@@ -8,15 +8,16 @@ point at one configuration, from the obstacle set's index. Two paths compute the
 - the reference (``kernel=False``): :meth:`~.obstacles.ObstacleSet.nearest`, then
   :func:`~.link_repulsion.link_repulsion` and :func:`~.ee_repulsion.ee_repulsion`, in numpy;
 - the compiled kernel (``kernel=True``, the controller's default when numba is installed):
-  the same maths in two numba functions around the one cKDTree query of the cycle, the
-  bounding-sphere filter of the (point, obstacle) pairs before it and everything after it.
-  About 80 small numpy calls become two compiled calls, which is most of the obstacle
-  part's cost at 500 Hz (each numpy call costs a microsecond or more before it computes
-  anything, and more when the cache is cold just after a new cloud). The tests check that
-  both paths agree to 1e-12 on random inputs (test/core/test_ctrl_obstacle_fields.py).
+  the same maths in one numba function, the nearest-point search included (each obstacle's
+  k-d tree, kdtree.py, where the reference asks the cKDTree; the pairs whose bound, the
+  obstacle's bounding sphere, is out of reach are not searched in either). About 80 small
+  numpy calls and a cKDTree query (25 us before it searches anything) become one compiled
+  call: at 500 Hz the call overhead was most of the obstacle part's cost, and more when
+  the cache is cold just after a new cloud. The tests check that both paths agree to
+  1e-12 on random inputs (test/core/test_ctrl_kernels.py).
 
-The kernels are compiled once (``cache=True`` keeps the machine code in __pycache__ for the
-next process) and :func:`warm_up` runs them at controller construction, so no compilation
+The kernel is compiled once (``cache=True`` keeps the machine code in __pycache__ for the
+next process) and :func:`warm_up` runs it at controller construction, so no compilation
 ever happens inside the control loop. Without numba the reference path runs.
 """
 
@@ -30,6 +31,7 @@ from .compiled import AVAILABLE as KERNEL_AVAILABLE
 from .compiled import compiled as _compiled
 from .control_points import ControlFrame, ControlPoints
 from .ee_repulsion import EndEffectorRepulsion, ee_repulsion
+from .kdtree import nearest_in
 from .link_repulsion import LinkRepulsion, link_repulsion
 from .obstacles import _LABEL_SPACING, ObstacleSet
 
@@ -49,23 +51,19 @@ def obstacle_fields(points: ControlPoints, frame: ControlFrame, obstacles: Obsta
     """
     if query is None:
         query = np.vstack([frame.centres, frame.tool_position[None]])
-    if not kernel:
+    if not (kernel and KERNEL_AVAILABLE):
         return _reference(points, frame, obstacles, query, reach, link, ee)
     if not reach < 0.1 * _LABEL_SPACING:
         raise ValueError(f'max_distance {reach} m is not below {0.1 * _LABEL_SPACING:g} m')
     index = obstacles.index
-    pairs, rows, cols = _reach_pairs(query, index.centres, index.radii, index.labels, reach)
-    if rows.shape[0]:
-        d, idx = index.tree.query(pairs, k=1, distance_upper_bound=reach)
-    else:
-        d, idx = _NO_DISTANCES, _NO_INDICES
     link_on = link is not None
     gain, eta_lim, min_distance = link if link_on else (1.0, 1.0, 0.0)
     ee_on = ee is not None
     v_max, rho, b = ee if ee_on else (1.0, 1.0, 1.0)
+    order, roots, ranges, children, boxes = index.kd
     (sigma, clearance, active, spheres, near, eta, f_r, f_t, tool_clearance,
-     tool_points) = _fields(query, rows, cols, d, idx.astype(np.int64, copy=False),
-                            index.padded, index.radii.shape[0], points.radii,
+     tool_points) = _fields(query, index.centres, index.radii, reach, index.padded, order,
+                            roots, ranges, children, boxes, points.radii,
                             points.link_groups_filled, frame._world_jacobian, frame._mask,
                             link_on, gain, eta_lim, min_distance, ee_on, v_max, rho, b)
     links = (LinkRepulsion(sigma, clearance, active, spheres, near, eta,
@@ -90,7 +88,7 @@ def _reference(points: ControlPoints, frame: ControlFrame, obstacles: ObstacleSe
 def warm_up(points: ControlPoints, frame: ControlFrame, reach: float,
             link: tuple[float, float, float] | None,
             ee: tuple[float, float, float] | None) -> None:
-    """Compile (or load from the cache) the kernels for the argument types of the loop: one
+    """Compile (or load from the cache) the kernel for the argument types of the loop: one
     call with an obstacle in range of every control point and one out of range of all."""
     if not KERNEL_AVAILABLE:
         return
@@ -101,49 +99,34 @@ def warm_up(points: ControlPoints, frame: ControlFrame, reach: float,
         obstacle_fields(points, frame, obstacles, reach, link, ee, kernel=True)
 
 
-_NO_DISTANCES = np.zeros(0)
-_NO_INDICES = np.zeros(0, dtype=np.int64)
-
-
 @_compiled
-def _reach_pairs(query, centres, radii, labels, reach):  # pragma: no cover - compiled
-    """The (query point, obstacle) pairs whose bound (the obstacle's bounding sphere) is in
-    ``reach``, in row-major order, as 4-D points of the index (obstacles.py, step 4)."""
-    m, k = query.shape[0], centres.shape[0]
-    rows = np.empty(m * k, dtype=np.int64)
-    cols = np.empty(m * k, dtype=np.int64)
-    count = 0
-    for i in range(m):
-        for j in range(k):
-            dx = query[i, 0] - centres[j, 0]
-            dy = query[i, 1] - centres[j, 1]
-            dz = query[i, 2] - centres[j, 2]
-            bound = reach + radii[j]
-            if dx * dx + dy * dy + dz * dz <= bound * bound:
-                rows[count] = i
-                cols[count] = j
-                count += 1
-    pairs = np.empty((count, 4))
-    for a in range(count):
-        pairs[a, 0] = query[rows[a], 0]
-        pairs[a, 1] = query[rows[a], 1]
-        pairs[a, 2] = query[rows[a], 2]
-        pairs[a, 3] = labels[cols[a]]
-    return pairs, rows[:count], cols[:count]
-
-
-@_compiled
-def _fields(query, rows, cols, d, idx, padded, k, radii, groups, world, mask,
-            link_on, gain, eta_lim, min_distance, ee_on, v_max, rho, b):  # pragma: no cover
-    """Eq. (16-17) and (18-21) from the tree's answers ``d``, ``idx`` for the pairs ``rows``,
-    ``cols`` (the last query row is the tool point), as link_repulsion and ee_repulsion."""
+def _fields(query, centres, obstacle_radii, reach, padded, order, roots, ranges, children,
+            boxes, radii, groups, world, mask, link_on, gain, eta_lim, min_distance, ee_on,
+            v_max, rho, b):  # pragma: no cover - compiled
+    """Eq. (16-17) and (18-21) for the sphere centres and the tool point (the last row of
+    ``query``), as ObstacleSet.nearest, link_repulsion and ee_repulsion compute them: the
+    nearest point of each obstacle within ``reach`` by the obstacle's tree (kdtree.py),
+    searched only where the obstacle's bounding sphere is in reach."""
     m = query.shape[0] - 1  # spheres
+    k = centres.shape[0]
     n = world.shape[1]
+    none = padded.shape[0] - 1  # the NaN row: none in range
     dist = np.full((m + 1, k), np.inf)
-    near_idx = np.full((m + 1, k), padded.shape[0] - 1)  # the NaN row: none in range
-    for a in range(rows.shape[0]):
-        dist[rows[a], cols[a]] = d[a]
-        near_idx[rows[a], cols[a]] = idx[a]
+    near_idx = np.full((m + 1, k), none)
+    stack = np.empty(256, dtype=np.int64)
+    for i in range(m + 1):
+        x, y, z = query[i, 0], query[i, 1], query[i, 2]
+        for j in range(k):
+            dx = x - centres[j, 0]
+            dy = y - centres[j, 1]
+            dz = z - centres[j, 2]
+            bound = reach + obstacle_radii[j]
+            if dx * dx + dy * dy + dz * dz <= bound * bound:
+                d, p = nearest_in(padded, order, roots[j], ranges, children, boxes, x, y, z,
+                                  reach, stack)
+                if p >= 0:
+                    dist[i, j] = d
+                    near_idx[i, j] = p
     # eq. (16-17): per link and obstacle the link's sphere with the smallest eta' acts
     n_links, width = groups.shape
     sigma = np.zeros(n)

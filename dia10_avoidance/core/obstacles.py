@@ -35,6 +35,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from . import kdtree
+from .compiled import AVAILABLE as KERNELS
+
 _LABEL_SPACING = 1e6  # m between the obstacles along the index's fourth coordinate
 
 
@@ -57,15 +60,36 @@ class ObstacleIndex:
         labels = np.repeat(np.arange(len(obstacles), dtype=float),
                            [o.points.shape[0] for o in obstacles])
         pause()
-        # Unbalanced, non-compact trees build and answer faster for clouds like these.
-        self.tree = cKDTree(np.column_stack([points, labels * _LABEL_SPACING]),
-                            balanced_tree=False, compact_nodes=False)  # releases the GIL
+        self._tree4 = np.column_stack([points, labels * _LABEL_SPACING])
+        self._tree: cKDTree | None = None
+        if KERNELS:
+            # the compiled loop's trees, one per obstacle (kdtree.py; the GIL released); the
+            # cKDTree of nearest() is built when first asked for
+            sizes = [o.points.shape[0] for o in obstacles]
+            starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+            self.kd = kdtree.build(np.ascontiguousarray(points, dtype=float), starts,
+                                   kdtree.LEAF)
+        else:
+            self.kd = None
+            self._tree = self._build_tree()
         pause()
-        # The tree answers index N for "none in range": that row is NaN.
+        # The trees answer index N for "none in range": that row is NaN.
         self.padded = np.vstack([points, np.full((1, 3), np.nan)])
         self.centres = np.array([o.centre for o in obstacles]).reshape(-1, 3)
         self.radii = np.array([o.radius for o in obstacles])
         self.labels = np.arange(len(obstacles), dtype=float) * _LABEL_SPACING
+
+    @property
+    def tree(self) -> cKDTree:
+        """The cKDTree of :meth:`ObstacleSet.nearest` (built on first use where the compiled
+        trees are in use)."""
+        if self._tree is None:
+            self._tree = self._build_tree()
+        return self._tree
+
+    def _build_tree(self) -> cKDTree:
+        # Unbalanced, non-compact trees build and answer faster for clouds like these.
+        return cKDTree(self._tree4, balanced_tree=False, compact_nodes=False)  # no GIL
 
 
 @dataclass(frozen=True)

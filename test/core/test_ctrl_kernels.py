@@ -23,8 +23,8 @@ pytestmark = pytest.mark.skipif(not compiled.AVAILABLE, reason='numba is not ins
 def assert_close(actual, expected):
     """Equal to 1e-12 of the vector's size (a sum in another order rounds differently: a
     component that cancels to ~0 in a sigma of 1e5 differs by ~1e-11)."""
-    expected = np.asarray(expected)
-    scale = max(1.0, float(np.abs(expected).max(initial=0.0)))
+    expected = np.asarray(expected, dtype=float)
+    scale = max(1.0, float(np.abs(expected[np.isfinite(expected)]).max(initial=0.0)))
     np.testing.assert_allclose(actual, expected, rtol=1e-12, atol=1e-12 * scale)
 
 
@@ -49,16 +49,16 @@ def assert_same(a, b):
     assert (links_k is None) == (links_r is None) and (ee_k is None) == (ee_r is None)
     if links_k is not None:
         assert_close(links_k.sigma, links_r.sigma)
-        np.testing.assert_array_equal(links_k.clearance, links_r.clearance)
+        assert_close(links_k.clearance, links_r.clearance)
         np.testing.assert_array_equal(links_k.pairs, links_r.pairs)
         np.testing.assert_array_equal(links_k.spheres, links_r.spheres)
         np.testing.assert_array_equal(links_k.points, links_r.points)
-        np.testing.assert_array_equal(links_k.eta, links_r.eta)
+        assert_close(links_k.eta, links_r.eta)
         assert links_k.active == links_r.active
     if ee_k is not None:
         assert_close(ee_k.f_r, ee_r.f_r)
         assert_close(ee_k.f_t, ee_r.f_t)
-        assert ee_k.clearance == ee_r.clearance
+        assert ee_k.clearance == pytest.approx(ee_r.clearance, rel=1e-12, abs=1e-12)
         np.testing.assert_array_equal(ee_k.points, ee_r.points)
 
 
@@ -150,8 +150,7 @@ def test_the_controller_with_kernels_steps_as_with_the_numpy_references(robot, p
 def test_nothing_is_compiled_inside_the_loop(robot, profile):
     """The controller's construction compiles (or loads) every kernel the loop calls."""
     ctrl = controller(robot, profile)
-    kernels = (obstacle_fields._reach_pairs, obstacle_fields._fields,
-               motion_limits._limit_kernel)
+    kernels = (obstacle_fields._fields, motion_limits._limit_kernel)
     before = [len(k.signatures) for k in kernels]
     assert all(before)
     sim = Sim(ctrl, cloud=person)
