@@ -64,7 +64,7 @@ from .obstacle_tracking import ObstacleMotion, ObstacleTracker
 from .obstacles import ObstacleSet
 from .params import ConfigError
 from .pose_control import clamp_norm, orientation_error, pose_control, position_error
-from .pseudo_inverse import weighted_pseudo_inverse
+from .pseudo_inverse import solve_compiled, weighted_pseudo_inverse
 from .references import PathLimits, PoseSample, ReferenceGenerator
 from .ssm import SsmMonitor, SsmOutput
 from .yielding import YieldingOffset
@@ -170,6 +170,9 @@ class ReactiveController:
             theta = self.robot.controlled(self.q_template)
             limit_command_compiled(zero, zero, zero, zero, theta, self.period, self.limits,
                                    1.0, zero)
+            jacobian = self.points.evaluate(self.q_template).jacobian
+            solve_compiled(jacobian, self._weights, theta, cfg.singularity.threshold,
+                           cfg.singularity.damping, np.zeros(6), zero, zero)
         # Obstacle velocities for the escape law and the monitor: the tracker is touched
         # only by observe() (the cloud thread); step() reads the frozen ObstacleMotion.
         self.tracker = (ObstacleTracker(cfg.tracking)
@@ -432,19 +435,23 @@ class ReactiveController:
         """Steps 7-8: u_task = J_w^+ v_c (eq. 7-9, damped), u_null = alpha J_w^# W^-1 sigma
         (eq. 14-17), then the limits; the result becomes the previous command."""
         cfg = self.cfg
-        w = self._weights(theta_c)
-        pinv = weighted_pseudo_inverse(frame.jacobian, w, cfg.singularity.threshold,
-                                       cfg.singularity.damping)
+        sigma = links.sigma if links is not None and links.active else None
+        if self.kernel:  # the same in one compiled call
+            pinv, u_task, null, projected = solve_compiled(
+                frame.jacobian, self._weights, theta_c, cfg.singularity.threshold,
+                cfg.singularity.damping, v_c, sigma,
+                self._null_prev if self._null_prev.any() else None)
+        else:
+            w = self._weights(theta_c)
+            pinv = weighted_pseudo_inverse(frame.jacobian, w, cfg.singularity.threshold,
+                                           cfg.singularity.damping)
+            u_task = pinv.solve(v_c)
+            null = None if sigma is None else pinv.null_motion(sigma)
+            projected = pinv.project(self._null_prev) if self._null_prev.any() else None
         if pinv.damped:
             flags |= StatusFlags.DECELERATING_SINGULARITY
-        u_task = pinv.solve(v_c)
-        if links is not None and links.active:
-            u_null = cfg.alpha * pinv.null_motion(links.sigma)
-        else:
-            u_null = np.zeros(self.n)
-        limited, flags = self._limit(u_task, u_null, theta_c, speed, flags,
-                                     pinv.project(self._null_prev) if self._null_prev.any()
-                                     else None)
+        u_null = np.zeros(self.n) if null is None else cfg.alpha * null
+        limited, flags = self._limit(u_task, u_null, theta_c, speed, flags, projected)
         return limited, pinv, u_task, u_null, flags
 
     def _limit(self, u_task: np.ndarray, u_null: np.ndarray, theta_c: np.ndarray,

@@ -8,9 +8,11 @@ same answer as the cKDTree query of :meth:`~.obstacles.ObstacleSet.nearest` (its
 computed in the same order, so equal to rounding), but called from compiled code, with no
 call overhead (a cKDTree query costs about 25 us before it searches anything).
 
-Build: a node whose range holds more than ``LEAF`` points splits at the median of its
-widest coordinate; every node keeps its bounding box. Query: depth first, the nearer child
-first, a node skipped when its box is no nearer than the best distance so far.
+Build: a node whose range holds more than ``LEAF`` points splits at the middle of its
+box's widest side (the sliding midpoint, as cKDTree does: one partition pass per node, in
+place); every node keeps its bounding box. Query: depth
+first, the nearer child first, a node skipped when its box is no nearer than the best
+distance so far.
 """
 
 from __future__ import annotations
@@ -19,25 +21,29 @@ import numpy as np
 
 from .compiled import compiled
 
-LEAF = 8
+LEAF = 16
 
 
 @compiled
 def build(points, starts, leaf):  # pragma: no cover - compiled
     """Trees over ``points`` (N x 3), one per range [starts[k], starts[k + 1]).
 
-    Returns (order, roots, ranges, children, boxes): ``order`` (N,) the point indices in
-    tree order, ``roots`` (K,) each obstacle's root node (-1: no points), per node its range
-    of ``order`` (2,), its children (2,; -1 for a leaf) and its box (min xyz, max xyz)."""
+    Returns (coords, order, roots, ranges, children, boxes, depth): ``coords`` (N x 3) the points
+    in tree order (their indices in ``points``: ``order``), ``roots`` (K,) each obstacle's
+    root node (-1: no points), and per node its range of rows (2,), its children (2,; -1
+    for a leaf) and its box (min xyz, max xyz); ``depth``: the deepest node's depth."""
     n = points.shape[0]
     k = starts.shape[0] - 1
-    capacity = 4 * (n // max(leaf // 2, 1) + 1) + 4 * k + 4
+    capacity = 2 * n + 2 * k + 4  # a binary tree with at most n leaves per obstacle
     ranges = np.empty((capacity, 2), dtype=np.int64)
     children = np.full((capacity, 2), -1, dtype=np.int64)
     boxes = np.empty((capacity, 6))
     order = np.arange(n)
+    coords = points.copy()
     roots = np.full(k, -1, dtype=np.int64)
     stack = np.empty(capacity, dtype=np.int64)
+    level = np.zeros(capacity, dtype=np.int64)
+    depth = 0
     count = 0
     for o in range(k):
         if starts[o + 1] <= starts[o]:
@@ -51,14 +57,14 @@ def build(points, starts, leaf):  # pragma: no cover - compiled
         while top >= 0:
             node = stack[top]
             top -= 1
+            depth = max(depth, level[node])
             lo, hi = ranges[node, 0], ranges[node, 1]
             for d in range(3):
                 boxes[node, d] = np.inf
                 boxes[node, 3 + d] = -np.inf
             for i in range(lo, hi):
-                p = order[i]
                 for d in range(3):
-                    v = points[p, d]
+                    v = coords[i, d]
                     if v < boxes[node, d]:
                         boxes[node, d] = v
                     if v > boxes[node, 3 + d]:
@@ -70,20 +76,57 @@ def build(points, starts, leaf):  # pragma: no cover - compiled
                 if (boxes[node, 3 + d] - boxes[node, d]
                         > boxes[node, 3 + dim] - boxes[node, dim]):
                     dim = d
-            keys = np.empty(hi - lo)
-            for i in range(lo, hi):
-                keys[i - lo] = points[order[i], dim]
-            sort = np.argsort(keys)
-            order[lo:hi] = order[lo:hi][sort]
-            mid = (lo + hi) // 2
+            extent = boxes[node, 3 + dim] - boxes[node, dim]
+            if not extent > 0.0:  # all points equal: they stay one leaf
+                continue
+            mid = _partition(coords, order, lo, hi, dim,
+                             boxes[node, dim] + 0.5 * extent)
             for c in range(2):
                 ranges[count, 0] = lo if c == 0 else mid
                 ranges[count, 1] = mid if c == 0 else hi
                 children[node, c] = count
+                level[count] = level[node] + 1
                 top += 1
                 stack[top] = count
                 count += 1
-    return order, roots, ranges[:count].copy(), children[:count].copy(), boxes[:count].copy()
+    return (coords, order, roots, ranges[:count].copy(), children[:count].copy(),
+            boxes[:count].copy(), depth)
+
+
+@compiled
+def _swap(coords, order, i, j):  # pragma: no cover - compiled
+    for d in range(3):
+        coords[i, d], coords[j, d] = coords[j, d], coords[i, d]
+    order[i], order[j] = order[j], order[i]
+
+
+@compiled
+def _partition(coords, order, lo, hi, dim, split):  # pragma: no cover - compiled
+    """Reorder the rows lo:hi of ``coords`` (and ``order`` with them): those below ``split``
+    in coordinate ``dim`` first; returns where the others begin, moved (the sliding
+    midpoint) so that neither side is empty."""
+    i, j = lo, hi - 1
+    while i <= j:
+        if coords[i, dim] < split:
+            i += 1
+        else:
+            _swap(coords, order, i, j)
+            j -= 1
+    if i == lo:  # none below: the smallest alone on the left
+        best = lo
+        for r in range(lo + 1, hi):
+            if coords[r, dim] < coords[best, dim]:
+                best = r
+        _swap(coords, order, lo, best)
+        return lo + 1
+    if i == hi:  # none above: the largest alone on the right
+        best = lo
+        for r in range(lo + 1, hi):
+            if coords[r, dim] > coords[best, dim]:
+                best = r
+        _swap(coords, order, hi - 1, best)
+        return hi - 1
+    return i
 
 
 @compiled
@@ -96,10 +139,12 @@ def _box_distance2(boxes, node, x, y, z):  # pragma: no cover - compiled
 
 
 @compiled
-def nearest_in(points, order, root, ranges, children, boxes, x, y, z, bound,
+def nearest_in(coords, order, root, ranges, children, boxes, x, y, z, bound,
                stack):  # pragma: no cover - compiled
-    """(distance, index) of the nearest point of the tree at ``root`` to (x, y, z) closer
-    than ``bound`` (m); (inf, -1) when none is. ``stack``: work space (int64, >= depth)."""
+    """(distance, index in the built points) of the nearest point of the tree at ``root``
+    to (x, y, z) closer than ``bound`` (m); (inf, -1) when none is. ``stack``: work space
+    (int64, more than the tree's depth + 1 entries: each visit pops one node and pushes
+    at most two, one level deeper)."""
     best2 = bound * bound
     best = -1
     if root < 0:
@@ -114,14 +159,13 @@ def nearest_in(points, order, root, ranges, children, boxes, x, y, z, bound,
         left = children[node, 0]
         if left < 0:
             for i in range(ranges[node, 0], ranges[node, 1]):
-                p = order[i]
-                dx = x - points[p, 0]
-                dy = y - points[p, 1]
-                dz = z - points[p, 2]
+                dx = x - coords[i, 0]
+                dy = y - coords[i, 1]
+                dz = z - coords[i, 2]
                 d2 = dx * dx + dy * dy + dz * dz
                 if d2 < best2:
                     best2 = d2
-                    best = p
+                    best = i
             continue
         right = children[node, 1]
         # the nearer child on top of the stack, searched first
@@ -134,4 +178,4 @@ def nearest_in(points, order, root, ranges, children, boxes, x, y, z, bound,
         top += 2
     if best < 0:
         return np.inf, -1
-    return np.sqrt(best2), best
+    return np.sqrt(best2), order[best]

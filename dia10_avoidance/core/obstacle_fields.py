@@ -60,10 +60,10 @@ def obstacle_fields(points: ControlPoints, frame: ControlFrame, obstacles: Obsta
     gain, eta_lim, min_distance = link if link_on else (1.0, 1.0, 0.0)
     ee_on = ee is not None
     v_max, rho, b = ee if ee_on else (1.0, 1.0, 1.0)
-    order, roots, ranges, children, boxes = index.kd
+    coords, order, roots, ranges, children, boxes, depth = index.kd
     (sigma, clearance, active, spheres, near, eta, f_r, f_t, tool_clearance,
-     tool_points) = _fields(query, index.centres, index.radii, reach, index.padded, order,
-                            roots, ranges, children, boxes, points.radii,
+     tool_points) = _fields(query, index.centres, index.radii, reach, index.padded, coords,
+                            order, roots, ranges, children, boxes, depth, points.radii,
                             points.link_groups_filled, frame._world_jacobian, frame._mask,
                             link_on, gain, eta_lim, min_distance, ee_on, v_max, rho, b)
     links = (LinkRepulsion(sigma, clearance, active, spheres, near, eta,
@@ -100,9 +100,9 @@ def warm_up(points: ControlPoints, frame: ControlFrame, reach: float,
 
 
 @_compiled
-def _fields(query, centres, obstacle_radii, reach, padded, order, roots, ranges, children,
-            boxes, radii, groups, world, mask, link_on, gain, eta_lim, min_distance, ee_on,
-            v_max, rho, b):  # pragma: no cover - compiled
+def _fields(query, centres, obstacle_radii, reach, padded, coords, order, roots, ranges,
+            children, boxes, depth, radii, groups, world, mask, link_on, gain, eta_lim,
+            min_distance, ee_on, v_max, rho, b):  # pragma: no cover - compiled
     """Eq. (16-17) and (18-21) for the sphere centres and the tool point (the last row of
     ``query``), as ObstacleSet.nearest, link_repulsion and ee_repulsion compute them: the
     nearest point of each obstacle within ``reach`` by the obstacle's tree (kdtree.py),
@@ -113,7 +113,7 @@ def _fields(query, centres, obstacle_radii, reach, padded, order, roots, ranges,
     none = padded.shape[0] - 1  # the NaN row: none in range
     dist = np.full((m + 1, k), np.inf)
     near_idx = np.full((m + 1, k), none)
-    stack = np.empty(256, dtype=np.int64)
+    stack = np.empty(2 * depth + 4, dtype=np.int64)
     for i in range(m + 1):
         x, y, z = query[i, 0], query[i, 1], query[i, 2]
         for j in range(k):
@@ -122,7 +122,7 @@ def _fields(query, centres, obstacle_radii, reach, padded, order, roots, ranges,
             dz = z - centres[j, 2]
             bound = reach + obstacle_radii[j]
             if dx * dx + dy * dy + dz * dz <= bound * bound:
-                d, p = nearest_in(padded, order, roots[j], ranges, children, boxes, x, y, z,
+                d, p = nearest_in(coords, order, roots[j], ranges, children, boxes, x, y, z,
                                   reach, stack)
                 if p >= 0:
                     dist[i, j] = d

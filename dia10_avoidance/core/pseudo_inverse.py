@@ -19,14 +19,24 @@ the variable factor of Nakamura and Hanafusa / Chiaverini
     lambda^2 = (1 - (s_min / epsilon)^2) lambda_max^2   otherwise,
 
 so away from singularities J u = v_c exactly, and at one ||W^1/2 u|| <= ||v_c|| / (2 lambda_max).
+
+:func:`solve_compiled` is one cycle's steps 7 of the controller in one numba kernel
+(compiled.py): the weights of eq. (8-9) (:class:`~.joint_weights.JointWeights`), the
+decomposition, u_task, the null-space motion of sigma and the projection of the previous
+null-space part; the numpy functions here are its reference (tested to 1e-12).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 from scipy.linalg.lapack import dgesdd
+
+from .compiled import AVAILABLE as KERNEL_AVAILABLE
+from .compiled import compiled
+from .joint_weights import JointWeights
 
 
 @dataclass(frozen=True)
@@ -86,3 +96,81 @@ def weighted_pseudo_inverse(jacobian: np.ndarray, weights: np.ndarray, threshold
         lam2 = (1.0 - (s_min / threshold) ** 2) * damping_max**2
     v = vt.T
     return WeightedPseudoInverse(w_inv_sqrt, u, s, v[:, :m], v[:, m:], lam2)
+
+
+def solve_compiled(jacobian: np.ndarray, weights: JointWeights, theta: np.ndarray,
+                   threshold: float, damping_max: float, v_c: np.ndarray,
+                   sigma: np.ndarray | None, null_prev: np.ndarray | None
+                   ) -> tuple[WeightedPseudoInverse, np.ndarray, np.ndarray | None,
+                              np.ndarray | None]:
+    """(the decomposition, J_w^+ v_c, J_w^# W^-1 sigma, J_w^# null_prev) with W =
+    ``weights(theta)``, as weighted_pseudo_inverse, solve, null_motion and project compute
+    them (None where ``sigma`` or ``null_prev`` is None), in one compiled call."""
+    if not KERNEL_AVAILABLE:
+        pinv = weighted_pseudo_inverse(jacobian, weights(theta), threshold, damping_max)
+        return (pinv, pinv.solve(v_c), None if sigma is None else pinv.null_motion(sigma),
+                None if null_prev is None else pinv.project(null_prev))
+    w_inv_sqrt, u, s, v, lam2, u_task, null, projected = _solve_kernel(
+        np.ascontiguousarray(jacobian, dtype=float), theta, weights.lower, weights.upper,
+        weights._span2, weights.weight_max, weights._FLOOR, free_mask(weights), threshold,
+        damping_max, v_c, _ZERO if sigma is None else sigma,
+        _ZERO if null_prev is None else null_prev, sigma is not None, null_prev is not None)
+    m = s.shape[0]
+    pinv = WeightedPseudoInverse(w_inv_sqrt, u, s, v[:, :m], v[:, m:], lam2)
+    return (pinv, u_task, null if sigma is not None else None,
+            projected if null_prev is not None else None)
+
+
+_ZERO = np.zeros(0)
+
+
+def free_mask(weights: JointWeights) -> np.ndarray:
+    """The joints without finite limits (W_ii = 1) as a mask, kept on ``weights``."""
+    mask = weights.__dict__.get('_free_mask')
+    if mask is None:
+        mask = np.zeros(weights.lower.shape[0], dtype=np.bool_)
+        mask[weights._free] = True
+        weights._free_mask = mask
+    return mask
+
+
+@compiled
+def _solve_kernel(jacobian, theta, lower, upper, span2, weight_max, floor, free, threshold,
+                  damping_max, v_c, sigma, null_prev, has_sigma,
+                  has_null):  # pragma: no cover - compiled
+    """JointWeights.__call__, weighted_pseudo_inverse, solve, null_motion, project."""
+    n = theta.shape[0]
+    w_inv_sqrt = np.empty(n)
+    for i in range(n):  # eq. (8-9), JointWeights
+        if free[i]:
+            w = 1.0
+        else:
+            up = upper[i] - theta[i]
+            down = theta[i] - lower[i]
+            prod = up * down
+            grad = span2[i] * abs(down - up) / max(4.0 * prod * prod, floor)
+            w = min(1.0 + grad, weight_max) if min(up, down) > 0.0 else weight_max
+        w_inv_sqrt[i] = 1.0 / math.sqrt(w)
+    scaled = jacobian * w_inv_sqrt
+    u, s, vt = np.linalg.svd(scaled, full_matrices=True)
+    m = s.shape[0]
+    u = u[:, :m].copy()
+    s_min = s[m - 1] if m else 0.0
+    lam2 = 0.0
+    if s_min < threshold:
+        lam2 = (1.0 - (s_min / threshold) ** 2) * damping_max ** 2
+    v = vt.T.copy()
+    if lam2 > 0.0:
+        gains = s / (s * s + lam2)
+    else:
+        gains = 1.0 / s
+    u_task = w_inv_sqrt * np.dot(v[:, :m].copy(), gains * np.dot(v_c, u))
+    v_null = v[:, m:].copy()
+    null = np.zeros(n)
+    if has_sigma:
+        mu = w_inv_sqrt ** 2 * sigma
+        null = w_inv_sqrt * np.dot(v_null, np.dot(mu / w_inv_sqrt, v_null))
+    projected = np.zeros(n)
+    if has_null:
+        projected = w_inv_sqrt * np.dot(v_null, np.dot(null_prev / w_inv_sqrt, v_null))
+    return w_inv_sqrt, u, s, v, lam2, u_task, null, projected

@@ -8,8 +8,9 @@ from ctrl_sim import DT, Sim, controller
 import numpy as np
 import pytest
 
-from dia10_avoidance.core import compiled, motion_limits, obstacle_fields
+from dia10_avoidance.core import compiled, motion_limits, obstacle_fields, pseudo_inverse
 from dia10_avoidance.core.control_points import ControlPoints
+from dia10_avoidance.core.joint_weights import JointWeights
 from dia10_avoidance.core.motion_limits import (
     MotionLimits,
     limit_command,
@@ -17,6 +18,7 @@ from dia10_avoidance.core.motion_limits import (
 )
 from dia10_avoidance.core.obstacle_fields import obstacle_fields as fields
 from dia10_avoidance.core.obstacles import ObstacleSet
+from dia10_avoidance.core.pseudo_inverse import solve_compiled, weighted_pseudo_inverse
 
 pytestmark = pytest.mark.skipif(not compiled.AVAILABLE, reason='numba is not installed')
 
@@ -125,6 +127,43 @@ def test_limit_kernel_equals_limit_command_on_random_inputs(robot):
         np.testing.assert_array_equal(a.position_bound, b.position_bound)
 
 
+def test_solve_kernel_equals_the_weights_and_the_pseudo_inverse_on_random_inputs():
+    """Eq. (7-9, 14-15): W, the decomposition, u_task, the null-space motion and the
+    projection, also near singular Jacobians, at and past joint limits, with a free joint."""
+    rng = np.random.default_rng(5)
+    n = 8
+    lower, upper = -rng.uniform(0.5, 3.0, n), rng.uniform(0.5, 3.0, n)
+    lower[7], upper[7] = -np.inf, np.inf  # no finite limits: W_77 = 1
+    weights = JointWeights(lower, upper, 1e4)
+    damped = 0
+    for trial in range(500):
+        jac = rng.normal(size=(6, n))
+        if trial % 3 == 0:  # nearly dependent rows: damping acts
+            jac[5] = jac[4] * (1.0 + rng.uniform(-1e-3, 1e-3))
+        theta = rng.uniform(lower[:7].min() - 0.1, upper[:7].max() + 0.1, n)
+        if trial % 5 == 0:
+            theta[:7] = np.where(rng.random(7) < 0.5, lower[:7], upper[:7])  # at the limits
+        v_c = rng.normal(size=6)
+        sigma = 1e3 * rng.normal(size=n) if trial % 2 else None
+        null_prev = rng.normal(size=n) if trial % 4 else None
+        pinv, u_task, null, projected = solve_compiled(jac, weights, theta, 0.05, 0.05, v_c,
+                                                       sigma, null_prev)
+        ref = weighted_pseudo_inverse(jac, weights(theta), 0.05, 0.05)
+        assert pinv.damping == pytest.approx(ref.damping, rel=1e-12, abs=1e-15)
+        for a, b in ((pinv.w_inv_sqrt, ref.w_inv_sqrt), (pinv.u, ref.u),
+                     (pinv.singular_values, ref.singular_values), (pinv.v_row, ref.v_row),
+                     (pinv.v_null, ref.v_null), (u_task, ref.solve(v_c))):
+            assert_close(a, b)
+        assert (null is None) == (sigma is None)
+        assert (projected is None) == (null_prev is None)
+        if sigma is not None:
+            assert_close(null, ref.null_motion(sigma))
+        if null_prev is not None:
+            assert_close(projected, ref.project(null_prev))
+        damped += ref.damped
+    assert damped > 50
+
+
 def person(t):
     """A hand moving through the arm's workspace (reaching in and back out)."""
     rng = np.random.default_rng(int(t * 1000))
@@ -150,7 +189,8 @@ def test_the_controller_with_kernels_steps_as_with_the_numpy_references(robot, p
 def test_nothing_is_compiled_inside_the_loop(robot, profile):
     """The controller's construction compiles (or loads) every kernel the loop calls."""
     ctrl = controller(robot, profile)
-    kernels = (obstacle_fields._fields, motion_limits._limit_kernel)
+    kernels = (obstacle_fields._fields, motion_limits._limit_kernel,
+               pseudo_inverse._solve_kernel)
     before = [len(k.signatures) for k in kernels]
     assert all(before)
     sim = Sim(ctrl, cloud=person)
@@ -158,3 +198,39 @@ def test_nothing_is_compiled_inside_the_loop(robot, profile):
     sim.step(obstacles=ObstacleSet.empty(sim.t))
     sim.step(obstacles=ObstacleSet.build(np.full((1, 3), 50.0), sim.t))
     assert [len(k.signatures) for k in kernels] == before
+
+
+def test_kdtree_answers_as_the_ckdtree_also_with_repeated_and_degenerate_points():
+    """kdtree.py: the nearest point within the bound of each obstacle's tree equals the
+    cKDTree's (distance and point), for clouds with many equal points, points on a line and
+    on a geometric sequence (a deep tree), empty and one-point obstacles."""
+    from scipy.spatial import cKDTree
+
+    from dia10_avoidance.core import kdtree
+
+    rng = np.random.default_rng(11)
+    line = np.column_stack([2.0 ** -np.arange(60.0), np.zeros(60), np.zeros(60)])
+    same = np.tile(rng.normal(size=3), (40, 1))
+    blob = rng.normal(0.0, 0.3, (3000, 3))
+    blob[:1000] = blob[0]
+    groups = [blob, line, same, np.zeros((0, 3)), rng.normal(size=(1, 3))]
+    points = np.vstack(groups)
+    starts = np.concatenate([[0], np.cumsum([len(g) for g in groups])]).astype(np.int64)
+    coords, order, roots, ranges, children, boxes, depth = kdtree.build(points, starts,
+                                                                        kdtree.LEAF)
+    stack = np.empty(2 * depth + 4, dtype=np.int64)
+    for k, group in enumerate(groups):
+        tree = cKDTree(group) if len(group) else None
+        for q in np.vstack([rng.normal(0.0, 0.5, (300, 3)), group[:20]]):
+            d, i = kdtree.nearest_in(coords, order, roots[k], ranges, children, boxes, *q,
+                                     0.4, stack)
+            if tree is None:
+                assert (d, i) == (np.inf, -1)
+                continue
+            d_ref, _ = tree.query(q, distance_upper_bound=0.4)
+            assert d == pytest.approx(d_ref, rel=1e-15, abs=0.0) or d == d_ref == np.inf
+            if np.isfinite(d_ref):
+                assert starts[k] <= i < starts[k + 1]
+                assert np.linalg.norm(points[i] - q) == pytest.approx(d_ref, rel=1e-15)
+            else:
+                assert i == -1
