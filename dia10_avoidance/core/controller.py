@@ -163,15 +163,14 @@ class ReactiveController:
         # cache here, never inside the loop.
         self.kernel = KERNEL_AVAILABLE
         if self.kernel:
+            frame = self.points.evaluate(self.q_template, kernel=True)
             if self._reach > 0.0:
-                warm_up(self.points, self.points.evaluate(self.q_template), self._reach,
-                        self._link_field, self._ee_field)
+                warm_up(self.points, frame, self._reach, self._link_field, self._ee_field)
             zero = np.zeros(self.n)
             theta = self.robot.controlled(self.q_template)
             limit_command_compiled(zero, zero, zero, zero, theta, self.period, self.limits,
                                    1.0, zero)
-            jacobian = self.points.evaluate(self.q_template).jacobian
-            solve_compiled(jacobian, self._weights, theta, cfg.singularity.threshold,
+            solve_compiled(frame.jacobian, self._weights, theta, cfg.singularity.threshold,
                            cfg.singularity.damping, np.zeros(6), zero, zero)
         # Obstacle velocities for the escape law and the monitor: the tracker is touched
         # only by observe() (the cloud thread); step() reads the frozen ObstacleMotion.
@@ -363,7 +362,7 @@ class ReactiveController:
             return ControlOutput(t, u, status_of(flags), flags, reason)
 
         # 3. kinematics
-        frame = self.points.evaluate(q)
+        frame = self.points.evaluate(q, self.kernel)
 
         # 4. obstacles, and speed and separation monitoring
         links = None

@@ -8,7 +8,13 @@ from ctrl_sim import DT, Sim, controller
 import numpy as np
 import pytest
 
-from dia10_avoidance.core import compiled, motion_limits, obstacle_fields, pseudo_inverse
+from dia10_avoidance.core import (
+    compiled,
+    control_points,
+    motion_limits,
+    obstacle_fields,
+    pseudo_inverse,
+)
 from dia10_avoidance.core.control_points import ControlPoints
 from dia10_avoidance.core.joint_weights import JointWeights
 from dia10_avoidance.core.motion_limits import (
@@ -62,6 +68,22 @@ def assert_same(a, b):
         assert_close(ee_k.f_t, ee_r.f_t)
         assert ee_k.clearance == pytest.approx(ee_r.clearance, rel=1e-12, abs=1e-12)
         np.testing.assert_array_equal(ee_k.points, ee_r.points)
+
+
+def test_kinematics_kernel_equals_pinocchio_on_random_configurations(robot, points):
+    """Tool pose, J (LOCAL_WORLD_ALIGNED), the WORLD columns and the sphere centres."""
+    assert points.kernel_supported
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        q = rng.uniform(-np.pi, np.pi, robot.nq)
+        a, b = points.evaluate(q, kernel=True), points.evaluate(q)
+        for name in ('tool_position', 'tool_rotation', 'jacobian', 'centres',
+                     '_world_jacobian'):
+            assert_close(getattr(a, name), getattr(b, name))
+        np.testing.assert_array_equal(a.q, b.q)
+    n = rng.normal(size=(len(points), 3))
+    spheres = np.arange(len(points))
+    assert_close(a.distance_gradients(spheres, n), b.distance_gradients(spheres, n))
 
 
 def test_obstacle_kernel_equals_the_numpy_fields_on_random_inputs(robot, points):
@@ -190,7 +212,7 @@ def test_nothing_is_compiled_inside_the_loop(robot, profile):
     """The controller's construction compiles (or loads) every kernel the loop calls."""
     ctrl = controller(robot, profile)
     kernels = (obstacle_fields._fields, motion_limits._limit_kernel,
-               pseudo_inverse._solve_kernel)
+               pseudo_inverse._solve_kernel, control_points._kinematics)
     before = [len(k.signatures) for k in kernels]
     assert all(before)
     sim = Sim(ctrl, cloud=person)
