@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import os
 from pathlib import Path
 import subprocess
@@ -127,6 +128,9 @@ def compute_sweep(profile, counts, cycles: int, node) -> tuple[dict, dict]:
     compute, compute_cpu, index = {}, {}, {}
     for count in counts:
         ctrl = ReactiveController(robot, cfg, profile.robot.sphere_spacing, q0)
+        # As the node does before its loop starts (nodes/controller.py): what exists now
+        # lives on, out of the cyclic collector's full passes (100 ms at 130k objects).
+        gc.freeze()
         theta = robot.controlled(q0)
         times, builds, cpu = [], [], []
         obstacles = None
