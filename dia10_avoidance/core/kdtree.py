@@ -24,7 +24,7 @@ from .compiled import compiled
 LEAF = 16
 
 
-@compiled
+@compiled(nogil=True)
 def build(points, starts, leaf):  # pragma: no cover - compiled
     """Trees over ``points`` (N x 3), one per range [starts[k], starts[k + 1]).
 
