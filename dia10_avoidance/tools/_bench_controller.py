@@ -6,7 +6,8 @@ with a CPU load in other processes.
 compute_ms.<points>: one ReactiveController.step (8 joints, the default control spheres, a
 synthetic person of that many points in range of the arm, re-indexed at 30 Hz as the node
 does in its callback) plus publishing the command with rclpy (compute_cpu_ms: the same as
-the thread's CPU time, which other processes' load does not inflate); index_ms: grouping and
+the thread's CPU time, which other processes' load does not inflate; the collector's
+generations frozen after the controller is built, as the node does); index_ms: grouping and
 indexing one cloud (the callback's share, not in the loop). period_error_ms, late_cycles
 (woke > 1 ms after the deadline), loop_compute_ms: the controller node itself, in this
 process, for --duration seconds, closed around mock_robot (its own process) with a cloud
