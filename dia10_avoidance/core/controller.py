@@ -459,10 +459,7 @@ class ReactiveController:
         limit = limit_command_compiled if self.kernel else limit_command
         limited = limit(u_task, u_null, self._task_prev, self._null_prev, theta_c,
                         self.period, self.limits, speed, null_projected)
-        up, down = self.limits.room(theta_c)
-        margin = self.limits.margin
-        if ((np.minimum(up, down) <= margin).any() or limited.clamped.any()
-                or limited.position_bound.any()):
+        if limited.at_limit:
             flags |= StatusFlags.JOINT_LIMIT
         self._set_previous(limited.u, limited.task, limited.null)
         return limited, flags

@@ -97,6 +97,9 @@ class LimitedCommand:
     accel_scale: float  # step 3 fraction of the wanted change applied (1: not limited)
     clamped: np.ndarray  # (n,) bool: step 4 changed the joint
     position_bound: np.ndarray  # (n,) bool: the room to a limit, not the speed limit, cut it
+    # a joint within the margin of its soft limit (room <= margin), clamped or position
+    # bound: the controller's JOINT_LIMIT condition
+    at_limit: bool = False
 
 
 def limit_command(u_task: np.ndarray, u_null: np.ndarray, prev_task: np.ndarray,
@@ -129,9 +132,13 @@ def limit_command(u_task: np.ndarray, u_null: np.ndarray, prev_task: np.ndarray,
     vmax = speed_scale * limits.max_velocity
     wanted = u_task + u_null
     bound = ((hi < vmax) & (wanted > hi)) | ((lo > -vmax) & (wanted < lo))
+    clamped = clamped_u != u
+    up, down = limits.room(theta)
+    at_limit = bool((np.minimum(up, down) <= limits.margin).any() or clamped.any()
+                    or bound.any())
     # What step 4 took off counts against the task part, so the parts add up to u.
     return LimitedCommand(clamped_u, task + (clamped_u - u), null, s_task, s_null,
-                          min(s_a, s_n), clamped_u != u, bound)
+                          min(s_a, s_n), clamped, bound, at_limit)
 
 
 def limit_command_compiled(u_task: np.ndarray, u_null: np.ndarray, prev_task: np.ndarray,
@@ -144,16 +151,18 @@ def limit_command_compiled(u_task: np.ndarray, u_null: np.ndarray, prev_task: np
                              speed_scale, prev_null_projected)
     soft, two_a = limits._soft
     projected = prev_null_projected is not None
-    u, task, null, s_task, s_null, s_acc, clamped, bound = _limit_kernel(
+    u, task, null, s_task, s_null, s_acc, clamped, bound, at_limit = _limit_kernel(
         u_task, u_null, prev_task, prev_null, theta, float(dt), soft, two_a,
         limits.max_velocity, limits.max_acceleration, float(speed_scale),
-        prev_null_projected if projected else prev_null, projected)
-    return LimitedCommand(u, task, null, s_task, s_null, s_acc, clamped, bound)
+        prev_null_projected if projected else prev_null, projected, limits.lower,
+        limits.upper, float(limits.margin))
+    return LimitedCommand(u, task, null, s_task, s_null, s_acc, clamped, bound, at_limit)
 
 
 @compiled
 def _limit_kernel(u_task, u_null, prev_task, prev_null, theta, dt, soft, two_a, max_velocity,
-                  max_acceleration, speed_scale, projected, has_projected):  # pragma: no cover
+                  max_acceleration, speed_scale, projected, has_projected, lower, upper,
+                  margin):  # pragma: no cover
     """Steps 1-4 as limit_command, joint by joint (``projected`` read if ``has_projected``)."""
     n = u_task.shape[0]
     lo = np.empty(n)
@@ -200,13 +209,17 @@ def _limit_kernel(u_task, u_null, prev_task, prev_null, theta, dt, soft, two_a, 
     clamped_u = np.minimum(np.maximum(u, lo), hi)  # step 4
     clamped = np.empty(n, dtype=np.bool_)
     bound = np.empty(n, dtype=np.bool_)
+    at_limit = False
     for i in range(n):
         clamped[i] = clamped_u[i] != u[i]
         v = speed_scale * max_velocity[i]
         wanted = u_task[i] + u_null[i]
         bound[i] = (hi[i] < v and wanted > hi[i]) or (lo[i] > -v and wanted < lo[i])
+        room = min(upper[i] - margin - theta[i], theta[i] - lower[i] - margin)
+        if room <= margin or clamped[i] or bound[i]:
+            at_limit = True
     return (clamped_u, task + (clamped_u - u), null, s_task, s_null, min(s_a, s_n), clamped,
-            bound)
+            bound, at_limit)
 
 
 @compiled

@@ -130,6 +130,7 @@ def test_limit_kernel_equals_limit_command_on_random_inputs(robot):
     n = robot.n
     limits = MotionLimits(robot.theta_lower, robot.theta_upper, robot.theta_velocity_limits,
                           np.full(n, 3.0), 0.02)
+    near = 0
     for trial in range(2000):
         # theta anywhere, also within the margin and past the soft limits
         theta = rng.uniform(robot.theta_lower - 0.01, robot.theta_upper + 0.01)
@@ -147,6 +148,9 @@ def test_limit_kernel_equals_limit_command_on_random_inputs(robot):
             assert getattr(a, name) == pytest.approx(getattr(b, name), rel=1e-12, abs=1e-12)
         np.testing.assert_array_equal(a.clamped, b.clamped)
         np.testing.assert_array_equal(a.position_bound, b.position_bound)
+        assert a.at_limit == b.at_limit
+        near += b.at_limit
+    assert 100 < near < 1900
 
 
 def test_solve_kernel_equals_the_weights_and_the_pseudo_inverse_on_random_inputs():
