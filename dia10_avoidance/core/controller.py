@@ -396,7 +396,7 @@ class ReactiveController:
         ref = self.reference.sample(self._tau)
         e_p = position_error(ref.position, frame.tool_position)
         e_o = orientation_error(ref.rotation, frame.tool_rotation)
-        self._tracking_error = float(np.linalg.norm(e_p))
+        self._tracking_error = math.sqrt(float(np.dot(e_p, e_p)))  # ||e_p||
         self._measured = (frame.tool_position, frame.tool_rotation)
 
         # 6. Cartesian law (with the yielding reference, eq. 22 acts on p_d + o: Y1-Y2)
@@ -415,9 +415,10 @@ class ReactiveController:
             feed_forward = feed_forward + offset_rate
         v_c = pose_control(e_law, feed_forward, e_o, speed * ref.angular_velocity,
                            cfg.kp, cfg.ko, f_r)
-        v_p, _ = clamp_norm(v_c[:3], speed * cfg.limits.max_tool_speed)
-        v_o, _ = clamp_norm(v_c[3:], speed * cfg.limits.max_tool_angular_speed)
-        v_c = np.concatenate([v_p, v_o])
+        v_p, scale_p = clamp_norm(v_c[:3], speed * cfg.limits.max_tool_speed)
+        v_o, scale_o = clamp_norm(v_c[3:], speed * cfg.limits.max_tool_angular_speed)
+        if scale_p != 1.0 or scale_o != 1.0:  # else v_c holds them already
+            v_c = np.concatenate([v_p, v_o])
 
         # 7-8. weighted, damped pseudo-inverse, the null-space term, the limits
         # The joint velocity box scales with stale data only: the monitor's scale acts on
