@@ -89,7 +89,7 @@ def warm_up(points: ControlPoints, frame: ControlFrame, reach: float,
             link: tuple[float, float, float] | None,
             ee: tuple[float, float, float] | None) -> None:
     """Compile (or load from the cache) the kernel for the argument types of the loop: one
-    call with an obstacle in range of every control point and one out of range of all."""
+    call with obstacles at the tool point and one with obstacles out of reach."""
     if not KERNEL_AVAILABLE:
         return
     tool = frame.tool_position
