@@ -45,21 +45,39 @@ from scipy.spatial import cKDTree
 
 from .control_points import ControlFrame, ControlPoints
 from .controller_config import ControllerConfig
-from .controller_status import ControllerStatus, StatusFlags, status_of
-from .ee_repulsion import EndEffectorRepulsion, ee_repulsion
+from .controller_status import ControllerStatus, StatusFlags
+from .controller_status import status_of as _status_of
+from .ee_repulsion import EndEffectorRepulsion
 from .escape import EscapeResult, RepulsionRateFilter, escape
 from .joint_weights import JointWeights
 from .kinematics import RobotModel, quaternion_to_matrix
-from .link_repulsion import LinkRepulsion, link_repulsion
-from .motion_limits import LimitedCommand, MotionLimits, limit_command, ramp_to_zero
+from .link_repulsion import LinkRepulsion
+from .motion_limits import (
+    LimitedCommand,
+    MotionLimits,
+    limit_command,
+    limit_command_compiled,
+    ramp_to_zero,
+)
+from .obstacle_fields import KERNEL_AVAILABLE, obstacle_fields, warm_up
 from .obstacle_tracking import ObstacleMotion, ObstacleTracker
 from .obstacles import ObstacleSet
 from .params import ConfigError
 from .pose_control import clamp_norm, orientation_error, pose_control, position_error
-from .pseudo_inverse import weighted_pseudo_inverse
+from .pseudo_inverse import solve_compiled, weighted_pseudo_inverse
 from .references import PathLimits, PoseSample, ReferenceGenerator
 from .ssm import SsmMonitor, SsmOutput
 from .yielding import YieldingOffset
+
+_STATUS: dict[int, ControllerStatus] = {}
+
+
+def status_of(flags: StatusFlags) -> ControllerStatus:
+    """controller_status.status_of, remembered per set of flags (it costs 10 us a cycle)."""
+    code = _STATUS.get(int(flags))
+    if code is None:
+        code = _STATUS[int(flags)] = _status_of(flags)
+    return code
 
 
 def _nan3() -> np.ndarray:
@@ -137,6 +155,23 @@ class ReactiveController:
         if cfg.ee_avoidance:
             reach.append(cfg.ee_rho)
         self._reach = max(reach) if reach else 0.0
+        self._link_field = ((cfg.link_gain, cfg.link_eta_lim, cfg.obstacles.min_distance)
+                            if cfg.link_avoidance else None)
+        self._ee_field = (cfg.ee_v_max, cfg.ee_rho, cfg.ee_b) if cfg.ee_avoidance else None
+        # The obstacle part and the limits by the compiled kernels (obstacle_fields.py,
+        # motion_limits.py; False: their numpy references), compiled or loaded from the
+        # cache here, never inside the loop.
+        self.kernel = KERNEL_AVAILABLE
+        if self.kernel:
+            frame = self.points.evaluate(self.q_template, kernel=True)
+            if self._reach > 0.0:
+                warm_up(self.points, frame, self._reach, self._link_field, self._ee_field)
+            zero = np.zeros(self.n)
+            theta = self.robot.controlled(self.q_template)
+            limit_command_compiled(zero, zero, zero, zero, theta, self.period, self.limits,
+                                   1.0, zero)
+            solve_compiled(frame.jacobian, self._weights, theta, cfg.singularity.threshold,
+                           cfg.singularity.damping, np.zeros(6), zero, zero)
         # Obstacle velocities for the escape law and the monitor: the tracker is touched
         # only by observe() (the cloud thread); step() reads the frozen ObstacleMotion.
         self.tracker = (ObstacleTracker(cfg.tracking)
@@ -327,21 +362,15 @@ class ReactiveController:
             return ControlOutput(t, u, status_of(flags), flags, reason)
 
         # 3. kinematics
-        frame = self.points.evaluate(q)
+        frame = self.points.evaluate(q, self.kernel)
 
         # 4. obstacles, and speed and separation monitoring
         links = None
         ee = None
         query = np.vstack([frame.centres, frame.tool_position[None]])
         if obstacles is not None and len(obstacles) and self._reach > 0.0:
-            dist, near = obstacles.nearest(query, self._reach)
-            if cfg.link_avoidance:
-                links = link_repulsion(self.points, frame, dist[:-1], near[:-1],
-                                       cfg.link_gain, cfg.link_eta_lim,
-                                       cfg.obstacles.min_distance)
-            if cfg.ee_avoidance:
-                ee = ee_repulsion(frame.tool_position, dist[-1], near[-1], cfg.ee_v_max,
-                                  cfg.ee_rho, cfg.ee_b)
+            links, ee = obstacle_fields(self.points, frame, obstacles, self._reach,
+                                        self._link_field, self._ee_field, self.kernel, query)
         if (links is not None and links.active) or (ee is not None and ee.active):
             flags |= StatusFlags.AVOIDING
         monitor = None
@@ -367,7 +396,7 @@ class ReactiveController:
         ref = self.reference.sample(self._tau)
         e_p = position_error(ref.position, frame.tool_position)
         e_o = orientation_error(ref.rotation, frame.tool_rotation)
-        self._tracking_error = float(np.linalg.norm(e_p))
+        self._tracking_error = math.sqrt(float(np.dot(e_p, e_p)))  # ||e_p||
         self._measured = (frame.tool_position, frame.tool_rotation)
 
         # 6. Cartesian law (with the yielding reference, eq. 22 acts on p_d + o: Y1-Y2)
@@ -386,9 +415,10 @@ class ReactiveController:
             feed_forward = feed_forward + offset_rate
         v_c = pose_control(e_law, feed_forward, e_o, speed * ref.angular_velocity,
                            cfg.kp, cfg.ko, f_r)
-        v_p, _ = clamp_norm(v_c[:3], speed * cfg.limits.max_tool_speed)
-        v_o, _ = clamp_norm(v_c[3:], speed * cfg.limits.max_tool_angular_speed)
-        v_c = np.concatenate([v_p, v_o])
+        v_p, scale_p = clamp_norm(v_c[:3], speed * cfg.limits.max_tool_speed)
+        v_o, scale_o = clamp_norm(v_c[3:], speed * cfg.limits.max_tool_angular_speed)
+        if scale_p != 1.0 or scale_o != 1.0:  # else v_c holds them already
+            v_c = np.concatenate([v_p, v_o])
 
         # 7-8. weighted, damped pseudo-inverse, the null-space term, the limits
         # The joint velocity box scales with stale data only: the monitor's scale acts on
@@ -405,30 +435,32 @@ class ReactiveController:
         """Steps 7-8: u_task = J_w^+ v_c (eq. 7-9, damped), u_null = alpha J_w^# W^-1 sigma
         (eq. 14-17), then the limits; the result becomes the previous command."""
         cfg = self.cfg
-        w = self._weights(theta_c)
-        pinv = weighted_pseudo_inverse(frame.jacobian, w, cfg.singularity.threshold,
-                                       cfg.singularity.damping)
+        sigma = links.sigma if links is not None and links.active else None
+        if self.kernel:  # the same in one compiled call
+            pinv, u_task, null, projected = solve_compiled(
+                frame.jacobian, self._weights, theta_c, cfg.singularity.threshold,
+                cfg.singularity.damping, v_c, sigma,
+                self._null_prev if self._null_prev.any() else None)
+        else:
+            w = self._weights(theta_c)
+            pinv = weighted_pseudo_inverse(frame.jacobian, w, cfg.singularity.threshold,
+                                           cfg.singularity.damping)
+            u_task = pinv.solve(v_c)
+            null = None if sigma is None else pinv.null_motion(sigma)
+            projected = pinv.project(self._null_prev) if self._null_prev.any() else None
         if pinv.damped:
             flags |= StatusFlags.DECELERATING_SINGULARITY
-        u_task = pinv.solve(v_c)
-        if links is not None and links.active:
-            u_null = cfg.alpha * pinv.null_motion(links.sigma)
-        else:
-            u_null = np.zeros(self.n)
-        limited, flags = self._limit(u_task, u_null, theta_c, speed, flags,
-                                     pinv.project(self._null_prev) if self._null_prev.any()
-                                     else None)
+        u_null = np.zeros(self.n) if null is None else cfg.alpha * null
+        limited, flags = self._limit(u_task, u_null, theta_c, speed, flags, projected)
         return limited, pinv, u_task, u_null, flags
 
     def _limit(self, u_task: np.ndarray, u_null: np.ndarray, theta_c: np.ndarray,
                speed: float, flags: StatusFlags, null_projected: np.ndarray | None = None):
         """Step 8 (motion_limits.py); the result becomes the previous command."""
-        limited = limit_command(u_task, u_null, self._task_prev, self._null_prev, theta_c,
-                                self.period, self.limits, speed, null_projected)
-        up, down = self.limits.room(theta_c)
-        margin = self.limits.margin
-        if ((np.minimum(up, down) <= margin).any() or limited.clamped.any()
-                or limited.position_bound.any()):
+        limit = limit_command_compiled if self.kernel else limit_command
+        limited = limit(u_task, u_null, self._task_prev, self._null_prev, theta_c,
+                        self.period, self.limits, speed, null_projected)
+        if limited.at_limit:
             flags |= StatusFlags.JOINT_LIMIT
         self._set_previous(limited.u, limited.task, limited.null)
         return limited, flags

@@ -6,7 +6,8 @@ with a CPU load in other processes.
 compute_ms.<points>: one ReactiveController.step (8 joints, the default control spheres, a
 synthetic person of that many points in range of the arm, re-indexed at 30 Hz as the node
 does in its callback) plus publishing the command with rclpy (compute_cpu_ms: the same as
-the thread's CPU time, which other processes' load does not inflate); index_ms: grouping and
+the thread's CPU time, which other processes' load does not inflate; the collector's
+generations frozen after the controller is built, as the node does); index_ms: grouping and
 indexing one cloud (the callback's share, not in the loop). period_error_ms, late_cycles
 (woke > 1 ms after the deadline), loop_compute_ms: the controller node itself, in this
 process, for --duration seconds, closed around mock_robot (its own process) with a cloud
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import os
 from pathlib import Path
 import subprocess
@@ -127,6 +129,9 @@ def compute_sweep(profile, counts, cycles: int, node) -> tuple[dict, dict]:
     compute, compute_cpu, index = {}, {}, {}
     for count in counts:
         ctrl = ReactiveController(robot, cfg, profile.robot.sphere_spacing, q0)
+        # As the node does before its loop starts (nodes/controller.py): what exists now
+        # lives on, out of the cyclic collector's full passes (100 ms at 130k objects).
+        gc.freeze()
         theta = robot.controlled(q0)
         times, builds, cpu = [], [], []
         obstacles = None
