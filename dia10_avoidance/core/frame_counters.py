@@ -1,9 +1,12 @@
 """Per-frame counters of a perception node, summarised for /diagnostics.
 
 Counts frames in and out, frames dropped by reason (every reason is listed from the start,
-so a monitor can rely on the key), the latest frame's figures and a window of processing
-times (ms). :meth:`FrameCounters.report` returns the level, a one-line message and the
-key/value pairs of a diagnostic_msgs/DiagnosticStatus, and starts a new reporting period.
+so a monitor can rely on the key), the latest frame's figures, a window of processing
+times (ms) and, when the node gives it, a window of input ages (ms: the time from the
+input's stamp to the start of its processing, i.e. how long it took to arrive: where a
+frame waits before the node works on it). :meth:`FrameCounters.report` returns the level,
+a one-line message and the key/value pairs of a diagnostic_msgs/DiagnosticStatus, and
+starts a new reporting period.
 Time is an argument (the node measures it); nothing here reads a clock.
 """
 
@@ -26,6 +29,7 @@ class FrameCounters:
         self.last: dict[str, float] = {}
         self.last_error = ''
         self._times: deque[float] = deque(maxlen=window)
+        self._ages: deque[float] = deque(maxlen=window)
         self._period_in = 0
         self._period_dropped = 0
 
@@ -33,9 +37,13 @@ class FrameCounters:
         self.frames_in += 1
         self._period_in += 1
 
-    def published(self, processing_ms: float, **figures: float) -> None:
+    def published(self, processing_ms: float, input_age_ms: float | None = None,
+                  **figures: float) -> None:
+        """One frame out: its processing time and the age of its input at the start (ms)."""
         self.frames_out += 1
         self._times.append(float(processing_ms))
+        if input_age_ms is not None:
+            self._ages.append(float(input_age_ms))
         self.last = dict(figures)
 
     def drop(self, reason: str, text: str = '') -> None:
@@ -59,6 +67,10 @@ class FrameCounters:
         values += [('processing_ms.p50', f'{np.percentile(times, 50):.3f}'),
                    ('processing_ms.p99', f'{np.percentile(times, 99):.3f}'),
                    ('processing_ms.max', f'{times.max():.3f}')]
+        if self._ages:
+            ages = np.array(self._ages)
+            values += [('input_age_ms.p50', f'{np.percentile(ages, 50):.3f}'),
+                       ('input_age_ms.p99', f'{np.percentile(ages, 99):.3f}')]
         got, lost = self._period_in, self._period_dropped
         self._period_in = self._period_dropped = 0
         if lost:

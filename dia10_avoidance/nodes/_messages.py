@@ -34,8 +34,15 @@ def ns_to_stamp(ns: int) -> Time:
     return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
 
-def xyz_to_cloud(points: np.ndarray, frame_id: str, stamp: Time) -> PointCloud2:
-    """An unorganised PointCloud2 (x, y, z float32) from a (k x 3) array."""
+def xyz_to_cloud(points: np.ndarray, frame_id: str, stamp: Time,
+                 copy: bool = True) -> PointCloud2:
+    """An unorganised PointCloud2 (x, y, z float32) from a (k x 3) array.
+
+    With ``copy=False`` (for a message that is published at once and then dropped) the
+    message's data is the points' own buffer, no copy: publishing reads any buffer, so the
+    one copy made is the middleware's. Do not change ``points`` before the publish returns,
+    and do not read ``msg.data`` of such a message as an array.array: it is a numpy array.
+    """
     pts = np.ascontiguousarray(points, dtype='<f4').reshape(-1, 3)
     msg = PointCloud2()
     msg.header = Header(frame_id=frame_id, stamp=stamp)
@@ -46,6 +53,11 @@ def xyz_to_cloud(points: np.ndarray, frame_id: str, stamp: Time) -> PointCloud2:
     msg.point_step = 12
     msg.row_step = 12 * pts.shape[0]
     msg.is_dense = True
+    if not copy:
+        # the message's conversion for publishing takes any object with the buffer
+        # protocol (PyObject_GetBuffer, then one copy into the outgoing message)
+        msg._data = pts.reshape(-1).view(np.uint8)
+        return msg
     # One copy of the points: array.array('B') filled from the array's buffer. The setter
     # would copy an array.array once more (and check a bytes object element by element
     # with ROS_PYTHON_CHECK_FIELDS=1), so the checked field is set directly: it is exactly
@@ -95,7 +107,11 @@ def cloud_to_xyz(msg: PointCloud2, copy: bool = True) -> np.ndarray:
     else:
         pts = np.stack([raw[:, o:o + 4].copy().view('<f4')[:, 0]
                         for o in (offsets['x'], offsets['y'], offsets['z'])], axis=1)
-    if np.isfinite(pts.reshape(-1)).all():  # the usual case: skip the row-wise filter
+    # The usual case, every value finite, skips the row-wise filter. A NaN or an inf makes
+    # the sum of squares (one BLAS pass) non-finite; so can huge finite values (overflow):
+    # then the exact test decides.
+    flat = pts.reshape(-1)
+    if np.isfinite(np.dot(flat, flat)) or np.isfinite(flat).all():
         return pts
     return pts[np.isfinite(pts).all(axis=1)]
 

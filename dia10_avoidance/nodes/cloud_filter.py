@@ -46,7 +46,7 @@ from ..core.joint_buffer import NS, JointBuffer
 from ..core.kinematics import RobotModel
 from ..core.perception_config import CloudFilterConfig
 from . import _blas_threads
-from ._fastdds import large_data_env
+from ._fastdds import keep_large_buffers, large_data_env
 from ._messages import (
     JointPicker,
     MessageError,
@@ -143,6 +143,7 @@ class CloudFilter(Node):
 
     def _on_cloud(self, source: int, msg: PointCloud2) -> None:
         t0 = time.perf_counter()
+        now = self.get_clock().now().nanoseconds
         with self._counters_lock:
             self.counters.received()
         if msg.header.frame_id != self.frame_id:
@@ -177,7 +178,8 @@ class CloudFilter(Node):
         c = result.counts
         with self._counters_lock:
             self.counters.published(
-                (time.perf_counter() - t0) * 1e3, points_in=c.points_in, body=c.body,
+                (time.perf_counter() - t0) * 1e3, (now - stamp) / 1e6,
+                points_in=c.points_in, body=c.body,
                 out_of_range=c.out_of_range, capped=c.capped, points_out=out.shape[0],
                 pose_offset_s=found.offset_s)
 
@@ -239,6 +241,7 @@ class CloudFilter(Node):
 
 def main(args=None) -> int:
     large_data_env(os.environ)  # before rclpy.init: large messages over shared memory
+    keep_large_buffers()  # and no page faults on every message buffer
     return run(CloudFilter, args)
 
 

@@ -44,8 +44,8 @@ from ..core.frame_counters import FrameCounters
 from ..core.kinematics import quaternion_to_matrix, rpy_to_matrix
 from ..core.perception_config import DepthIngestConfig
 from . import _blas_threads
-from ._fastdds import large_data_env
-from ._messages import xyz_to_cloud
+from ._fastdds import keep_large_buffers, large_data_env
+from ._messages import stamp_to_ns, xyz_to_cloud
 from ._params import declare_config
 from ._runner import run
 
@@ -113,6 +113,7 @@ class DepthIngest(Node):
 
     def _on_image(self, msg: Image) -> None:
         t0 = time.perf_counter()
+        age_ms = (self.get_clock().now().nanoseconds - stamp_to_ns(msg.header.stamp)) / 1e6
         self.counters.received()
         try:
             camera = self._camera(msg)
@@ -133,9 +134,10 @@ class DepthIngest(Node):
             self.get_logger().error(f'dropped a depth image ({exc.reason}): {exc}',
                                     throttle_duration_sec=1.0)
             return
-        self.pub.publish(xyz_to_cloud(points, self.frame_id, msg.header.stamp))
+        # published at once: the message reads the points' buffer (no copy of its own)
+        self.pub.publish(xyz_to_cloud(points, self.frame_id, msg.header.stamp, copy=False))
         ms = (time.perf_counter() - t0) * 1e3
-        self.counters.published(ms, points=points.shape[0],
+        self.counters.published(ms, age_ms, points=points.shape[0],
                                 pixels=self.projector.pixel_count())
 
     # diagnostics --------------------------------------------------------------------------
@@ -152,6 +154,7 @@ class DepthIngest(Node):
 
 def main(args=None) -> int:
     large_data_env(os.environ)  # before rclpy.init: large messages over shared memory
+    keep_large_buffers()  # and no page faults on every message buffer
     return run(DepthIngest, args)
 
 

@@ -340,11 +340,14 @@ def node_latency(profile_path: Path, robot, q, args) -> dict:
                                     for key in ('frames_in', 'frames_out', 'dropped')}
                              for name in procs},
                       node_processing_ms={name: {k: diagnostics.get(name, {}).get(
-                          f'processing_ms.{k}') for k in ('p50', 'p99')} for name in procs})
+                          f'processing_ms.{k}') for k in ('p50', 'p99')} for name in procs},
+                      node_input_age_ms={name: {k: diagnostics.get(name, {}).get(
+                          f'input_age_ms.{k}') for k in ('p50', 'p99')} for name in procs})
         print(f'  latency ({args.latency_resolution} at {args.rate:g} Hz, {frames} frames): '
               f'p50 {result["p50"]:.2f} ms, p99 {result["p99"]:.2f} ms, dropped '
               f'{result["dropped_frames"]}; node RSS growth {result["node_rss_growth_mb"]} MB; '
-              f'frames per node {result["nodes"]}; processing {result["node_processing_ms"]}',
+              f'frames per node {result["nodes"]}; processing {result["node_processing_ms"]}; '
+              f'input age {result["node_input_age_ms"]}',
               flush=True)
     finally:
         loop.stop()

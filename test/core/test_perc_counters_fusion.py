@@ -43,3 +43,15 @@ def test_fusion_returns_the_other_inputs_fresh_clouds_only():
     assert [id(p) for p in fusion.update(0, 1130, np.zeros((0, 3)))] == [id(b), id(c)]
     with pytest.raises(ValueError):
         fusion.update(3, 0, a)
+
+
+def test_counters_report_the_input_age_when_given():
+    c = FrameCounters(('encoding',))
+    c.received()
+    c.published(1.0)
+    assert not any(k.startswith('input_age_ms') for k, _ in c.report(1.0)[2])
+    for age in (3.0, 5.0, 4.0):
+        c.received()
+        c.published(1.0, age, points=1)
+    v = dict(c.report(1.0)[2])
+    assert v['input_age_ms.p50'] == '4.000' and float(v['input_age_ms.p99']) <= 5.0

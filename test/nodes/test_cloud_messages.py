@@ -64,3 +64,14 @@ def test_other_layouts_are_read_or_refused():
     msg.fields = msg.fields[:2]
     with pytest.raises(MessageError, match='lacks x, y, z'):
         cloud_to_xyz(msg)
+
+
+def test_a_cloud_that_reads_the_points_buffer_serialises_the_same():
+    pts = np.random.default_rng(4).normal(size=(500, 3)).astype(np.float32)
+    stamp = Time(sec=5, nanosec=11)
+    shared = deserialize_message(
+        serialize_message(xyz_to_cloud(pts, 'base_link', stamp, copy=False)), PointCloud2)
+    own = deserialize_message(serialize_message(xyz_to_cloud(pts, 'base_link', stamp)),
+                              PointCloud2)
+    assert shared == own  # every field, the data bytes included
+    np.testing.assert_array_equal(cloud_to_xyz(shared), pts)

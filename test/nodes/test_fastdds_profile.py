@@ -47,3 +47,11 @@ def test_another_profile_file_can_be_selected(tmp_path):
     other.write_text('<profiles/>')
     env = {'DIA10_FASTDDS_PROFILE': str(other)}
     assert large_data_env(env) == str(other) == env['FASTRTPS_DEFAULT_PROFILES_FILE']
+
+
+def test_large_buffers_are_kept_by_glibc():
+    import sys
+
+    from dia10_avoidance.nodes._fastdds import keep_large_buffers
+
+    assert keep_large_buffers() is sys.platform.startswith('linux')
