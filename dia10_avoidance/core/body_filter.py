@@ -121,21 +121,28 @@ class BodyGeometry:
         w[:k, :3] = w[k:, :3] = -2.0 * c
         w[:k, 3] = cc - self.radii**2
         w[k:, 3] = cc - (self.radii + influence) ** 2
+        w_body, w_reach = w[:k], w[k:]
         r2 = (self.radii**2).astype(np.float32)[:, None]
         radii = self.radii.astype(np.float32)[:, None]
         body = np.empty(m, dtype=bool)
         near = np.zeros(m, dtype=bool)
         etas = []
-        centre32 = centre.astype(np.float32)
+        centre32 = centre.astype(np.float32)[:, None]
         for s in range(0, m, _CHUNK):
-            x = np.empty((min(_CHUNK, m - s), 4), dtype=np.float32)
-            np.subtract(p[s:s + _CHUNK], centre32, out=x[:, :3], casting='same_kind')
-            x[:, 3] = 1.0
-            xx = np.einsum('mj,mj->m', x[:, :3], x[:, :3])
-            q = w @ x.T  # (2k, chunk)
-            inside = q[:k].min(axis=0) + xx <= 0.0
-            reach = np.flatnonzero((q[k:].min(axis=0) + xx <= 0.0) & ~inside)
-            d = q[:k, reach]  # -> |p - c_k| - r_k for the points in reach
+            # [p - centre, 1] as a 4 x chunk array: the products below run over whole rows
+            x = np.empty((4, min(_CHUNK, m - s)), dtype=np.float32)
+            np.subtract(p[s:s + _CHUNK].T, centre32, out=x[:3], casting='same_kind')
+            x[3] = 1.0
+            xx = x[0] * x[0]
+            xx += x[1] * x[1]
+            xx += x[2] * x[2]
+            q = w_body @ x  # (k, chunk): |p - c_k|^2 - |p|^2 - r_k^2
+            inside = q.min(axis=0) + xx <= 0.0
+            # the influence test only for the points outside the body (most are inside)
+            out = np.flatnonzero(~inside)
+            qr = w_reach @ x[:, out]
+            reach = out[qr.min(axis=0) + xx[out] <= 0.0]
+            d = q[:, reach]  # -> |p - c_k| - r_k for the points in reach
             d += r2
             d += xx[reach]
             np.maximum(d, 0.0, out=d)
@@ -241,7 +248,7 @@ class BodyFilter:
         idx = np.flatnonzero(inside)
         far = n - idx.size
         if self.grid is not None:
-            vox = self.grid.downsample(tuple(np.take(cols[axis], idx) for axis in range(3)))
+            vox = self.grid.downsample(np.take(cols, idx, axis=1))
             idx, counts = idx[vox.index], vox.counts
         else:
             counts = np.ones(idx.size, dtype=np.intp)

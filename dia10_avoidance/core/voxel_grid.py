@@ -43,28 +43,32 @@ class VoxelGrid:
         self._table = np.full(1 << table_bits, -1, dtype=np.int32)
         self._mask = (1 << table_bits) - 1
 
-    def keys(self, cols: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, int]:
-        """Cell keys (dense over the points' bounding box) and that box's cell count."""
-        inv = np.float32(1.0 / self.size)
-        idx = []
-        for axis in range(3):
-            # grid-aligned corner at or below every point, so the cast below floors
-            base = np.floor(float(cols[axis].min()) / self.size) * self.size
-            c = cols[axis] - np.float32(base)
-            c *= inv
-            idx.append(c.astype(np.int32))
-        dims = [int(i.max()) + 1 for i in idx]
+    def keys(self, cols: np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]
+             ) -> tuple[np.ndarray, int]:
+        """Cell keys (dense over the points' bounding box) and that box's cell count.
+
+        ``cols`` is a (3, n) float32 array (or three float32 columns) of x, y, z in m.
+        """
+        cols = np.asarray(cols, dtype=np.float32).reshape(3, -1)
+        # grid-aligned corner at or below every point, so the cast below floors
+        base = [np.floor(float(v) / self.size) * self.size for v in cols.min(axis=1)]
+        c = cols - np.array(base, dtype=np.float32)[:, None]
+        c *= np.float32(1.0 / self.size)
+        idx = c.astype(np.int32)
+        dims = [int(v) + 1 for v in idx.max(axis=1)]
         cells = dims[0] * dims[1] * dims[2]
         if cells >= 2**31:
-            idx = [i.astype(np.int64) for i in idx]
+            idx = idx.astype(np.int64)
         key = idx[2] * dims[1]
         key += idx[1]
         key *= dims[0]
         key += idx[0]
         return key, cells
 
-    def downsample(self, cols: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Voxels:
-        """Cells of the points given as three float32 columns (x, y, z; finite)."""
+    def downsample(self, cols: np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]
+                   ) -> Voxels:
+        """Cells of the points given as a (3, n) float32 array or three float32 columns
+        (x, y, z in m; finite)."""
         n = cols[0].size
         if n == 0:
             return Voxels(np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp))
@@ -74,14 +78,14 @@ class VoxelGrid:
         np.not_equal(key[1:], key[:-1], out=starts[1:])
         starts = np.flatnonzero(starts)
         lengths = np.diff(starts, append=n)
-        key = key[starts]
+        key = np.take(key, starts)
         hashed = cells > self._mask + 1
         slot = key & self._mask if hashed else key
         table = self._table
         runs = starts.size
         order = np.arange(runs, dtype=np.int32)
         table[slot] = order
-        owner = table[slot]
+        owner = np.take(table, slot)
         if hashed:
             clash = np.flatnonzero(key[owner] != key)
             if clash.size:  # another cell won these slots: group these runs exactly
