@@ -116,14 +116,11 @@ class BodyGeometry:
         centre = 0.5 * (lo + hi)
         c = (self.a - centre).astype(np.float32)
         cc = np.einsum('kj,kj->k', c, c)
-        k = len(self)
-        w = np.empty((2 * k, 4), dtype=np.float32)
-        w[:k, :3] = w[k:, :3] = -2.0 * c
-        w[:k, 3] = cc - self.radii**2
-        w[k:, 3] = cc - (self.radii + influence) ** 2
-        w_body, w_reach = w[:k], w[k:]
-        r2 = (self.radii**2).astype(np.float32)[:, None]
-        radii = self.radii.astype(np.float32)[:, None]
+        w_body = np.empty((len(self), 4), dtype=np.float32)
+        w_body[:, :3] = -2.0 * c
+        w_reach = w_body.copy()
+        w_body[:, 3] = cc - self.radii**2
+        w_reach[:, 3] = cc - (self.radii + influence) ** 2
         body = np.empty(m, dtype=bool)
         near = np.zeros(m, dtype=bool)
         etas = []
@@ -138,28 +135,34 @@ class BodyGeometry:
             xx += x[2] * x[2]
             q = w_body @ x  # (k, chunk): |p - c_k|^2 - |p|^2 - r_k^2
             inside = q.min(axis=0) + xx <= 0.0
+            body[s:s + _CHUNK] = inside
             # the influence test only for the points outside the body (most are inside)
             out = np.flatnonzero(~inside)
             qr = w_reach @ x[:, out]
             reach = out[qr.min(axis=0) + xx[out] <= 0.0]
+            if reach.size == 0:
+                continue
             d = q[:, reach]  # -> |p - c_k| - r_k for the points in reach
-            d += r2
+            d += (self.radii**2).astype(np.float32)[:, None]
             d += xx[reach]
             np.maximum(d, 0.0, out=d)
             np.sqrt(d, out=d)
-            d -= radii
-            eta = d.min(axis=0) if reach.size else np.zeros(0, dtype=np.float32)
+            d -= self.radii.astype(np.float32)[:, None]
+            eta = d.min(axis=0)
             # float32 rounding at either boundary: the distance has the last word
-            inside[reach[eta <= 0.0]] = True
+            body[s + reach[eta <= 0.0]] = True
             keep = (eta > 0.0) & (eta <= influence)
-            body[s:s + _CHUNK] = inside
             near[s + reach[keep]] = True
             etas.append(eta[keep])
+        if not etas:
+            return body, near, np.zeros(0)
         return body, near, np.concatenate(etas).astype(np.float64)
 
     def bounds(self, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned box holding every element grown by ``margin`` (m)."""
         r = (self.radii + margin)[:, None]
+        if self.a is self.b:  # spheres
+            return (self.a - r).min(axis=0), (self.a + r).max(axis=0)
         lo = np.minimum(self.a - r, self.b - r).min(axis=0)
         hi = np.maximum(self.a + r, self.b + r).max(axis=0)
         return lo, hi
@@ -218,17 +221,42 @@ class BodyFilter:
         self._shape_a = np.array([s.a for s in robot.shapes], dtype=float).reshape(-1, 3)
         self._shape_b = np.array([s.b for s in robot.shapes], dtype=float).reshape(-1, 3)
         self._shape_r = np.array([s.radius for s in robot.shapes], dtype=float)
+        self._sphere_radii = self.layout.radii + self.padding
+        self._capsule_radii = self._shape_r + self.padding
+        self._sphere_radii.flags.writeable = self._capsule_radii.flags.writeable = False
         self.grid = VoxelGrid(voxel_size) if voxel_size > 0 else None
+        # the forward kinematics of geometry(), on a work area of this filter's own
+        self._model = robot.model
+        self._data = robot.model.createData()
+
+    def _placements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations (njoints x 3 x 3) and origins (njoints x 3) of every joint frame in the
+        base frame at the full configuration ``q`` (Step 2; Pinocchio forward kinematics)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self._model.nq,):
+            raise ValueError(f'q has shape {q.shape}, expected ({self._model.nq},)')
+        pin.forwardKinematics(self._model, self._data, q)
+        h = np.array([m.homogeneous for m in self._data.oMi])  # one read per joint
+        return np.ascontiguousarray(h[:, :3, :3]), np.ascontiguousarray(h[:, :3, 3])
 
     def geometry(self, q: np.ndarray, state: KinematicState | None = None) -> BodyGeometry:
-        """The padded body (Steps 2-5) at the full configuration ``q``."""
-        state = state or self.robot.compute(q, jacobians=False)
+        """The padded body (Steps 2-5) at the full configuration ``q`` (or at ``state``, a
+        forward kinematics already computed for it)."""
+        if state is not None:
+            rotations, origins = state.rotations, state.origins
+        else:
+            rotations, origins = self._placements(q)
+
+        def points(joints: np.ndarray, local: np.ndarray) -> np.ndarray:
+            # as KinematicState.points: p = R_j local + o_j
+            return np.einsum('kij,kj->ki', rotations[joints], local) + origins[joints]
+
         if self.method == 'spheres':
-            centres = self.layout.centres(state)
-            return BodyGeometry('spheres', centres, centres, self.layout.radii + self.padding)
-        a = state.points(self._shape_joints, self._shape_a)
-        b = state.points(self._shape_joints, self._shape_b)
-        return BodyGeometry('capsules', a, b, self._shape_r + self.padding)
+            centres = points(self.layout.joints, self.layout.local)
+            return BodyGeometry('spheres', centres, centres, self._sphere_radii)
+        a = points(self._shape_joints, self._shape_a)
+        b = points(self._shape_joints, self._shape_b)
+        return BodyGeometry('capsules', a, b, self._capsule_radii)
 
     def apply(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
         """Filter a cloud (k x 3, base frame) against the body at its stamp."""

@@ -260,8 +260,8 @@ class DepthProjector:
         rays = self._ray_rows(flat.dtype)[mask].view(np.float32).reshape(-1, 1, 3)
         if rays.shape[0] == 0:
             return np.zeros((0, 3), dtype=np.float32)
-        z = flat[mask].astype(np.float32).reshape(-1, 1)
-        rays = cv2.multiply(rays, cv2.merge([z, z, z]), dst=rays)  # in place
+        z = flat[mask].reshape(-1, 1)  # raw units; OpenCV converts to float32 as it goes
+        rays = cv2.multiply(rays, cv2.merge([z, z, z]), dst=rays, dtype=cv2.CV_32F)  # in place
         return cv2.add(rays, self._origin_scalar, dst=rays).reshape(-1, 3)
 
     def pixel_count(self) -> int:
