@@ -257,9 +257,20 @@ class DepthProjector:
         raw units and the ray per raw unit.
         """
         mask, flat = self.valid_mask(depth)
-        rays = self._ray_rows(flat.dtype)[mask].view(np.float32).reshape(-1, 1, 3)
-        if rays.shape[0] == 0:
+        valid = int(np.count_nonzero(mask))
+        if valid == 0:
             return np.zeros((0, 3), dtype=np.float32)
+        rows = self._ray_rows(flat.dtype)
+        if valid * 5 >= 2 * mask.size:
+            # Most pixels valid (a room in view): the products for every pixel, then one
+            # selection of whole points. Selecting is the costly step, and this selects
+            # once instead of twice (rays and depths); the same products either way.
+            z = flat.reshape(-1, 1)
+            rays = rows.view(np.float32).reshape(-1, 1, 3)
+            p = cv2.multiply(rays, cv2.merge([z, z, z]), dtype=cv2.CV_32F)
+            p = cv2.add(p, self._origin_scalar, dst=p)
+            return p.reshape(-1).view(_ROW)[mask].view(np.float32).reshape(-1, 3)
+        rays = rows[mask].view(np.float32).reshape(-1, 1, 3)
         z = flat[mask].reshape(-1, 1)  # raw units; OpenCV converts to float32 as it goes
         rays = cv2.multiply(rays, cv2.merge([z, z, z]), dst=rays, dtype=cv2.CV_32F)  # in place
         return cv2.add(rays, self._origin_scalar, dst=rays).reshape(-1, 3)
