@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import pinocchio as pin
 
@@ -266,17 +267,13 @@ class BodyFilter:
             empty = np.zeros(0)
             return FilterResult(pts, empty, FilterCounts(0, 0, 0, 0, 0, 0))
         lo, hi = geometry.bounds(self.influence_range)
-        cols = np.ascontiguousarray(pts.T)
-        inside = cols[0] >= np.float32(lo[0])
-        inside &= cols[0] <= np.float32(hi[0])
-        for axis in (1, 2):
-            c = cols[axis]
-            inside &= c >= np.float32(lo[axis])
-            inside &= c <= np.float32(hi[axis])
-        idx = np.flatnonzero(inside)
+        # lo <= p <= hi on every axis, in float32 (NaN fails), on the interleaved points
+        inside = cv2.inRange(pts.reshape(-1, 1, 3), tuple(float(v) for v in lo.astype(
+            np.float32)), tuple(float(v) for v in hi.astype(np.float32)))
+        idx = np.flatnonzero(inside.reshape(-1).view(bool))  # 255 or 0
         far = n - idx.size
         if self.grid is not None:
-            vox = self.grid.downsample(np.take(cols, idx, axis=1))
+            vox = self.grid.downsample(np.ascontiguousarray(np.take(pts, idx, axis=0).T))
             idx, counts = idx[vox.index], vox.counts
         else:
             counts = np.ones(idx.size, dtype=np.intp)
