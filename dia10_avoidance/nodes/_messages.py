@@ -3,12 +3,19 @@
 PointCloud2 clouds are unorganised (height 1), little-endian, with float32 fields
 x, y, z at offsets 0, 4, 8 (point_step 12 when written by this package; any point_step
 and extra fields are accepted on input).
+
+:func:`read_cloud` reads a PointCloud2 straight from its serialized form (CDR, what a
+subscription created with ``raw=True`` hands over), without building the Python message:
+for a multi-megabyte cloud that saves the middleware's deserialization and two copies of
+the data.
 """
 
 from __future__ import annotations
 
 import array
 from collections.abc import Sequence
+from dataclasses import dataclass
+import struct
 
 from builtin_interfaces.msg import Time
 import numpy as np
@@ -68,7 +75,95 @@ def xyz_to_cloud(points: np.ndarray, frame_id: str, stamp: Time,
     return msg
 
 
-def cloud_to_xyz(msg: PointCloud2, copy: bool = True) -> np.ndarray:
+@dataclass(frozen=True)
+class CloudHeader:
+    frame_id: str
+    stamp: Time
+
+
+@dataclass(frozen=True)
+class CloudField:
+    name: str
+    offset: int
+    datatype: int
+    count: int
+
+
+@dataclass(frozen=True)
+class SerializedCloud:
+    """The fields of a sensor_msgs/PointCloud2 read from its CDR form; ``data`` is a
+    read-only view of the serialized buffer (no copy). :func:`cloud_to_xyz` takes it as it
+    takes a PointCloud2."""
+
+    header: CloudHeader
+    height: int
+    width: int
+    fields: tuple[CloudField, ...]
+    is_bigendian: bool
+    point_step: int
+    row_step: int
+    data: memoryview
+    is_dense: bool
+
+
+def read_cloud(buffer: bytes) -> SerializedCloud:
+    """A PointCloud2 from its serialized form (CDR: the 4-byte encapsulation header, then
+    the fields in order, each aligned to its size counted from the end of that header).
+
+    Raises MessageError for a buffer that is not a whole PointCloud2.
+    """
+    view = memoryview(buffer).cast('B')
+    if len(view) < 4 or view[0] != 0 or view[1] not in (0, 1):
+        raise MessageError('not a CDR-serialized message (encapsulation header)')
+    order = '<' if view[1] == 1 else '>'
+    u32, i32_u32 = struct.Struct(order + 'I'), struct.Struct(order + 'iI')
+    pos = 4
+
+    def aligned(at: int, size: int) -> int:
+        return 4 + -(-(at - 4) // size) * size
+
+    def string(at: int) -> tuple[str, int]:
+        at = aligned(at, 4)
+        (length,) = u32.unpack_from(view, at)
+        end = at + 4 + length
+        if length == 0 or end > len(view):
+            raise MessageError('serialized cloud: bad string')
+        return bytes(view[at + 4:end - 1]).decode('utf-8', 'replace'), end
+
+    try:
+        sec, nanosec = i32_u32.unpack_from(view, pos)
+        frame_id, pos = string(pos + 8)
+        pos = aligned(pos, 4)
+        height, width, nfields = struct.unpack_from(order + '3I', view, pos)
+        pos += 12
+        if nfields > 1024:
+            raise MessageError(f'serialized cloud: {nfields} fields')
+        fields = []
+        for _ in range(nfields):
+            name, pos = string(pos)
+            pos = aligned(pos, 4)
+            (offset,) = u32.unpack_from(view, pos)
+            datatype = view[pos + 4]
+            pos = aligned(pos + 5, 4)
+            (count,) = u32.unpack_from(view, pos)
+            pos += 4
+            fields.append(CloudField(name, offset, datatype, count))
+        is_bigendian = bool(view[pos])
+        pos = aligned(pos + 1, 4)
+        point_step, row_step, size = struct.unpack_from(order + '3I', view, pos)
+        pos += 12
+        if pos + size + 1 > len(view):  # the data, then is_dense
+            raise MessageError('serialized cloud: data runs past the end')
+        data = view[pos:pos + size].toreadonly()
+        is_dense = bool(view[pos + size])
+    except (struct.error, IndexError) as exc:
+        raise MessageError(f'serialized cloud is truncated ({len(view)} bytes)') from exc
+    return SerializedCloud(CloudHeader(frame_id, Time(sec=sec, nanosec=nanosec)), height,
+                           width, tuple(fields), is_bigendian, point_step, row_step, data,
+                           is_dense)
+
+
+def cloud_to_xyz(msg: PointCloud2 | SerializedCloud, copy: bool = True) -> np.ndarray:
     """A (k x 3) float32 array of the finite x, y, z of a PointCloud2.
 
     With ``copy=False`` the array of a dense x y z float32 cloud (point_step 12, the layout

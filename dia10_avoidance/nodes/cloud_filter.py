@@ -52,6 +52,7 @@ from ._messages import (
     MessageError,
     cloud_to_xyz,
     ns_to_stamp,
+    read_cloud,
     stamp_to_ns,
     xyz_to_cloud,
 )
@@ -97,9 +98,11 @@ class CloudFilter(Node):
         # cloud took, without a second thread contending for the GIL.
         self.joints_sub = self.create_subscription(JointState, cfg.joint_states_topic,
                                                    self._on_joints, _JOINT_QOS)
+        # Clouds are taken serialized and read in place (_messages.read_cloud): a raw
+        # 640 x 480 cloud is megabytes, and the Python message would be two more copies.
         for source, topic in enumerate(cfg.cloud_topics):
             self.create_subscription(PointCloud2, topic, partial(self._on_cloud, source),
-                                     _CLOUD_QOS)
+                                     _CLOUD_QOS, raw=True)
         self.create_timer(cfg.diagnostics_period, self._publish_diagnostics)
         if cfg.markers_rate > 0:
             self.create_timer(1.0 / cfg.markers_rate, self._publish_markers)
@@ -141,17 +144,22 @@ class CloudFilter(Node):
         self.get_logger().warning(f'dropped a cloud ({reason}): {text}',
                                   throttle_duration_sec=1.0)
 
-    def _on_cloud(self, source: int, msg: PointCloud2) -> None:
+    def _on_cloud(self, source: int, serialized: bytes) -> None:
         t0 = time.perf_counter()
         now = self.get_clock().now().nanoseconds
         with self._counters_lock:
             self.counters.received()
+        try:
+            msg = read_cloud(serialized)
+        except MessageError as exc:
+            self._drop('malformed', str(exc))
+            return
         if msg.header.frame_id != self.frame_id:
             self._drop('frame', f'cloud in frame {msg.header.frame_id!r}, expected '
                        f'{self.frame_id!r} (no TF lookup is done)')
             return
         try:
-            points = cloud_to_xyz(msg, copy=False)  # a view: the filter only reads it
+            points = cloud_to_xyz(msg, copy=False)  # a view of the serialized buffer
         except MessageError as exc:
             self._drop('malformed', str(exc))
             return

@@ -11,7 +11,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2, PointField
 
-from dia10_avoidance.nodes._messages import MessageError, cloud_to_xyz, xyz_to_cloud
+from dia10_avoidance.nodes._messages import MessageError, cloud_to_xyz, read_cloud, xyz_to_cloud
 
 
 @pytest.mark.parametrize('count', [0, 1, 5000])
@@ -75,3 +75,39 @@ def test_a_cloud_that_reads_the_points_buffer_serialises_the_same():
                               PointCloud2)
     assert shared == own  # every field, the data bytes included
     np.testing.assert_array_equal(cloud_to_xyz(shared), pts)
+
+
+@pytest.mark.parametrize('count', [0, 1, 1000])
+def test_a_serialized_cloud_is_read_as_the_middleware_reads_it(count):
+    rng = np.random.default_rng(count)
+    pts = rng.normal(size=(count, 3)).astype(np.float32)
+    msg = xyz_to_cloud(pts, 'a_frame', Time(sec=-3, nanosec=999))
+    raw = read_cloud(serialize_message(msg))
+    back = deserialize_message(serialize_message(msg), PointCloud2)
+    assert raw.header.frame_id == back.header.frame_id
+    assert raw.header.stamp == back.header.stamp
+    for name in ('height', 'width', 'is_bigendian', 'point_step', 'row_step', 'is_dense'):
+        assert getattr(raw, name) == getattr(back, name), name
+    assert [(f.name, f.offset, f.datatype, f.count) for f in raw.fields] == [
+        (f.name, f.offset, f.datatype, f.count) for f in back.fields]
+    assert bytes(raw.data) == bytes(back.data)
+    np.testing.assert_array_equal(cloud_to_xyz(raw, copy=False), pts)
+    np.testing.assert_array_equal(cloud_to_xyz(raw), pts)
+
+
+def test_other_serialized_layouts_are_read_and_truncated_ones_refused():
+    msg = PointCloud2(height=2, width=3, point_step=16, row_step=48, is_dense=False)
+    msg.header.frame_id = 'odd_length_name'
+    msg.fields = [PointField(name=n, offset=o, datatype=PointField.FLOAT32, count=1)
+                  for n, o in (('rgb', 12), ('x', 0), ('y', 4), ('z', 8))]
+    pts = np.arange(24, dtype='<f4').reshape(6, 4)
+    msg.data = pts.tobytes()
+    blob = serialize_message(msg)
+    raw = read_cloud(blob)
+    assert [f.name for f in raw.fields] == ['rgb', 'x', 'y', 'z'] and raw.height == 2
+    np.testing.assert_array_equal(cloud_to_xyz(raw), pts[:, :3])
+    for cut in (0, 3, 20, len(blob) // 2, len(blob) - 1):
+        with pytest.raises(MessageError):
+            read_cloud(blob[:cut])
+    with pytest.raises(MessageError):
+        read_cloud(b'\x07' + blob[1:])
