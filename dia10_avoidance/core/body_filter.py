@@ -101,10 +101,13 @@ class BodyGeometry:
         influence), and eta' of the latter points.
 
         For spheres both tests are |p - c_k|^2 <= T_k for some k, i.e.
-        min_k([p, 1] . [-2 c_k, |c_k|^2 - T_k]) + |p|^2 <= 0: one 4 x 2k matrix product and
-        a minimum per point, no square root. For the points between the two, eta' =
-        min_k(|p - c_k| - r_k) comes from the same product (its body half + |p|^2 + r_k^2 is
-        |p - c_k|^2), in float32 in coordinates centred on the body, as :meth:`distance`.
+        min_k([p, 1] . [-2 c_k, |c_k|^2 - T_k]) + |p|^2 <= 0 (T_k = r_k^2 for the body,
+        (r_k + influence)^2 for the range of influence): a 4 x k matrix product and a
+        minimum per point, no square root; the influence product only for the points
+        outside the body (on a robot in view, most cells are the robot). For the points
+        between the two, eta' = min_k(|p - c_k| - r_k) comes from the body product (plus
+        |p|^2 + r_k^2 it is |p - c_k|^2), in float32 in coordinates centred on the body, as
+        :meth:`distance`.
         """
         p = np.asarray(points).reshape(-1, 3)
         m = p.shape[0]
@@ -138,7 +141,7 @@ class BodyGeometry:
             inside = q.min(axis=0) + xx <= 0.0
             body[s:s + _CHUNK] = inside
             # the influence test only for the points outside the body (most are inside)
-            out = np.flatnonzero(~inside)
+            out = (~inside).nonzero()[0]
             qr = w_reach @ x[:, out]
             reach = out[qr.min(axis=0) + xx[out] <= 0.0]
             if reach.size == 0:
@@ -270,7 +273,7 @@ class BodyFilter:
         # lo <= p <= hi on every axis, in float32 (NaN fails), on the interleaved points
         inside = cv2.inRange(pts.reshape(-1, 1, 3), tuple(float(v) for v in lo.astype(
             np.float32)), tuple(float(v) for v in hi.astype(np.float32)))
-        idx = np.flatnonzero(inside.reshape(-1).view(bool))  # 255 or 0
+        idx = inside.reshape(-1).view(bool).nonzero()[0]  # 255 or 0
         far = n - idx.size
         if self.grid is not None:
             vox = self.grid.downsample(np.ascontiguousarray(np.take(pts, idx, axis=0).T))
@@ -280,7 +283,7 @@ class BodyFilter:
         centres = pts[idx]
         body, near, eta = geometry.classify(centres, self.influence_range)
         far += int(counts[~body & ~near].sum())
-        keep = np.flatnonzero(near)
+        keep = near.nonzero()[0]
         capped = 0
         if keep.size > self.max_points:  # keep the points nearest to the robot
             order = np.argpartition(eta, self.max_points - 1)

@@ -76,8 +76,10 @@ class VoxelGrid:
         starts = np.empty(n, dtype=bool)  # first point of each run of equal keys
         starts[0] = True
         np.not_equal(key[1:], key[:-1], out=starts[1:])
-        starts = np.flatnonzero(starts)
-        lengths = np.diff(starts, append=n)
+        starts = starts.nonzero()[0]
+        lengths = np.empty_like(starts)
+        np.subtract(starts[1:], starts[:-1], out=lengths[:-1])
+        lengths[-1] = n - starts[-1]
         key = np.take(key, starts)
         hashed = cells > self._mask + 1
         slot = key & self._mask if hashed else key
@@ -92,7 +94,7 @@ class VoxelGrid:
                 _, first, inverse = np.unique(key[clash], return_index=True,
                                               return_inverse=True)
                 owner[clash] = clash[first][inverse]
-        reps = np.flatnonzero(owner == order)
+        reps = (owner == order).nonzero()[0]
         table[slot[reps]] = -1  # every written slot holds a representative: now empty again
         counts = np.bincount(owner, weights=lengths, minlength=runs)[reps]
         return Voxels(starts[reps], counts.astype(np.intp))
