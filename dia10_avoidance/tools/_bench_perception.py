@@ -6,7 +6,8 @@ walking in from the robot's right towards the arm (from 1.8 m to 0.25 m of the f
 Kinect's range), rendered by the ray caster from the paper's Kinect pose with the Kinect v1
 noise model (sim/kinect.py), as 16UC1; eight frames along the walk, cycled.
 
-1. ``frame_ms.<WxH>``: in-process time of one frame through the code of both nodes:
+1. ``frame_ms.<WxH>``: in-process time of one frame through the code of both nodes (wall
+   time; ``cpu_p50`` is the thread's CPU time):
    decoding the image buffer, eq. (23)-(24) with range gate and workspace crop, the body
    geometry at q, body removal, influence crop, voxel grid, cap.
 2. ``latency_ms``: frame in -> obstacles out through the two real node processes
@@ -44,7 +45,7 @@ from ..core.resources import resolve
 from ..core.robot_config import DIA10_JOINTS
 from ..nodes import _blas_threads
 from ..nodes._fastdds import PROFILE as FASTDDS_PROFILE
-from ..nodes._fastdds import PROFILE_VARIABLES, SWITCH, large_data_env
+from ..nodes._fastdds import PROFILE_VARIABLES, SWITCH, keep_large_buffers, large_data_env
 from ..sim.depth_render import DepthCamera, robot_primitives, room, standing_person
 from ..sim.kinect import KinectNoise
 from ._ros_domain import claim_domain as _claim_domain
@@ -138,18 +139,23 @@ def frame_times(profile, robot, q, method: str, frames: int) -> dict:
         pipe = Pipeline(profile, robot, cam, method)
         for buf in images:  # warm-up
             pipe(buf, q)
-        times, raw, kept = [], [], []
+        times, cpu, raw, kept = [], [], [], []
         for k in range(frames):
             buf = images[k % len(images)]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             points, result = pipe(buf, q)
             times.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.thread_time() - c0) * 1e3)
             raw.append(points.shape[0])
             kept.append(result.points.shape[0])
-        out[name] = dict(_percentiles(times), frames=frames,
-                         raw_points=int(np.median(raw)), obstacle_points=int(np.median(kept)))
+        # p50/p99 are wall time (the target); cpu_p50: this thread's CPU time, which CPU
+        # sharing with other processes does not inflate
+        out[name] = dict(_percentiles(times), cpu_p50=round(float(np.median(cpu)), 3),
+                         frames=frames, raw_points=int(np.median(raw)),
+                         obstacle_points=int(np.median(kept)))
         print(f'  {name}: ingest + filter p50 {out[name]["p50"]:.2f} ms, '
-              f'p99 {out[name]["p99"]:.2f} ms ({out[name]["raw_points"]} raw points -> '
+              f'p99 {out[name]["p99"]:.2f} ms (CPU p50 {out[name]["cpu_p50"]:.2f} ms; '
+              f'{out[name]["raw_points"]} raw points -> '
               f'{out[name]["obstacle_points"]} obstacle points)', flush=True)
     return out
 
@@ -244,8 +250,10 @@ def node_latency(profile_path: Path, robot, q, args) -> dict:
         os.environ[PROFILE_VARIABLES[0]] = str(xml)
     elif args.shm_segment_mb == 0:
         os.environ[SWITCH] = 'none'
-    # this process's participant is created by rclpy.init below, so it reads it too
+    # this process's participant is created by rclpy.init below, so it reads it too; and
+    # it publishes the 0.6 MB images, so it keeps its large buffers as the nodes do
     profile_file = large_data_env(os.environ)
+    keep_large_buffers()
     for k in (*PROFILE_VARIABLES, SWITCH):
         if k in os.environ:
             env[k] = os.environ[k]
