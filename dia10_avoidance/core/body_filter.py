@@ -110,12 +110,17 @@ class BodyGeometry:
         :meth:`distance`.
         """
         p = np.asarray(points).reshape(-1, 3)
-        m = p.shape[0]
-        if self.method != 'spheres' or m == 0:
+        if self.method != 'spheres' or p.shape[0] == 0:
             eta = self.distance(p)
             body = eta <= 0.0
             near = ~body & (eta <= influence)
             return body, near, eta[near]
+        return self.classify_columns(p.T, influence)
+
+    def classify_columns(self, cols: np.ndarray,
+                         influence: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`classify` of spheres for points given as a (3, m) array of x, y, z rows."""
+        m = cols.shape[1]
         lo, hi = self.bounds()
         centre = 0.5 * (lo + hi)
         c = (self.a - centre).astype(np.float32)
@@ -132,7 +137,7 @@ class BodyGeometry:
         for s in range(0, m, _CHUNK):
             # [p - centre, 1] as a 4 x chunk array: the products below run over whole rows
             x = np.empty((4, min(_CHUNK, m - s)), dtype=np.float32)
-            np.subtract(p[s:s + _CHUNK].T, centre32, out=x[:3], casting='same_kind')
+            np.subtract(cols[:, s:s + _CHUNK], centre32, out=x[:3], casting='same_kind')
             x[3] = 1.0
             xx = x[0] * x[0]
             xx += x[1] * x[1]
@@ -275,13 +280,17 @@ class BodyFilter:
             np.float32)), tuple(float(v) for v in hi.astype(np.float32)))
         idx = inside.reshape(-1).view(bool).nonzero()[0]  # 255 or 0
         far = n - idx.size
+        cols = np.ascontiguousarray(np.take(pts, idx, axis=0).T)  # (3, points in the box)
         if self.grid is not None:
-            vox = self.grid.downsample(np.ascontiguousarray(np.take(pts, idx, axis=0).T))
+            vox = self.grid.downsample(cols)
             idx, counts = idx[vox.index], vox.counts
+            cols = np.take(cols, vox.index, axis=1)
         else:
             counts = np.ones(idx.size, dtype=np.intp)
-        centres = pts[idx]
-        body, near, eta = geometry.classify(centres, self.influence_range)
+        if geometry.method == 'spheres' and idx.size:
+            body, near, eta = geometry.classify_columns(cols, self.influence_range)
+        else:
+            body, near, eta = geometry.classify(pts[idx], self.influence_range)
         far += int(counts[~body & ~near].sum())
         keep = near.nonzero()[0]
         capped = 0
@@ -292,4 +301,4 @@ class BodyFilter:
         counts_out = FilterCounts(points_in=n, body=int(counts[body].sum()), out_of_range=far,
                                   capped=capped, kept=int(counts[keep].sum()),
                                   points_out=int(keep.size))
-        return FilterResult(centres[keep], eta, counts_out)
+        return FilterResult(pts[idx[keep]], eta, counts_out)
