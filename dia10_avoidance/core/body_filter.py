@@ -275,12 +275,19 @@ class BodyFilter:
             empty = np.zeros(0)
             return FilterResult(pts, empty, FilterCounts(0, 0, 0, 0, 0, 0))
         lo, hi = geometry.bounds(self.influence_range)
-        # lo <= p <= hi on every axis, in float32 (NaN fails), on the interleaved points
-        inside = cv2.inRange(pts.reshape(-1, 1, 3), tuple(float(v) for v in lo.astype(
-            np.float32)), tuple(float(v) for v in hi.astype(np.float32)))
-        idx = inside.reshape(-1).view(bool).nonzero()[0]  # 255 or 0
+        # lo <= p <= hi on every axis, in float32 (NaN fails), on x, y, z rows (OpenCV's
+        # transpose beats numpy's copy of a transposed view)
+        cols = cv2.transpose(pts)
+        lo, hi = lo.astype(np.float32), hi.astype(np.float32)
+        inside = cols[0] >= lo[0]
+        inside &= cols[0] <= hi[0]
+        for axis in (1, 2):
+            c = cols[axis]
+            inside &= c >= lo[axis]
+            inside &= c <= hi[axis]
+        idx = inside.nonzero()[0]
         far = n - idx.size
-        cols = np.ascontiguousarray(np.take(pts, idx, axis=0).T)  # (3, points in the box)
+        cols = np.take(cols, idx, axis=1)  # (3, points in the box)
         if self.grid is not None:
             vox = self.grid.downsample(cols)
             idx, counts = idx[vox.index], vox.counts
