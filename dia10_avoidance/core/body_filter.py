@@ -13,14 +13,16 @@ Section V-B of the paper, at the joint configuration of the cloud's stamp:
 - Range of influence (the paper's last filtering step): the same elements grown by
   ``influence_range`` more; a point outside all of them (eta' > influence_range) cannot
   produce a repulsion (eq. 16-22 vanish beyond eta_lim / rho) and is dropped.
-- Bounded output: voxel-grid downsampling (centroids, :mod:`.voxel_grid`) and a cap on the
-  count that keeps the points nearest to the robot.
+- Bounded output: voxel-grid downsampling (one measured point per cell,
+  :mod:`.voxel_grid`) and a cap on the count that keeps the points nearest to the robot.
 
 Order of work (for speed; the result is the one stated above up to the voxel quantisation):
 an exact axis-aligned box of the grown elements drops most of the room with six compares
 per point; the voxel grid then reduces the rest (a surface at 2 m gives ~25 pixels per
-2 cm cell); the body and influence tests run on the cell centroids, in float64. A centroid
-is the mean of points within one cell, so classifying it instead of its points moves the
+2 cm cell); the body and influence tests run on one measured point per cell (its
+representative, :mod:`.voxel_grid`), in float32 centred on the body, the body test first
+and the influence test only for the cells outside the body. The representative lies in its
+cell, so classifying it instead of the cell's points moves the
 decision boundary by at most one cell diagonal (sqrt(3) s, 3.5 cm at s = 2 cm) where a body
 surface and an obstacle share a cell: keep ``padding`` and ``voxel_size`` of that order.
 With ``voxel_size = 0`` every point is classified on its own.
