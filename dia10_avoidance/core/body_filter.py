@@ -13,14 +13,16 @@ Section V-B of the paper, at the joint configuration of the cloud's stamp:
 - Range of influence (the paper's last filtering step): the same elements grown by
   ``influence_range`` more; a point outside all of them (eta' > influence_range) cannot
   produce a repulsion (eq. 16-22 vanish beyond eta_lim / rho) and is dropped.
-- Bounded output: voxel-grid downsampling (centroids, :mod:`.voxel_grid`) and a cap on the
-  count that keeps the points nearest to the robot.
+- Bounded output: voxel-grid downsampling (one measured point per cell,
+  :mod:`.voxel_grid`) and a cap on the count that keeps the points nearest to the robot.
 
 Order of work (for speed; the result is the one stated above up to the voxel quantisation):
 an exact axis-aligned box of the grown elements drops most of the room with six compares
 per point; the voxel grid then reduces the rest (a surface at 2 m gives ~25 pixels per
-2 cm cell); the body and influence tests run on the cell centroids, in float64. A centroid
-is the mean of points within one cell, so classifying it instead of its points moves the
+2 cm cell); the body and influence tests run on one measured point per cell (its
+representative, :mod:`.voxel_grid`), in float32 centred on the body, the body test first
+and the influence test only for the cells outside the body. The representative lies in its
+cell, so classifying it instead of the cell's points moves the
 decision boundary by at most one cell diagonal (sqrt(3) s, 3.5 cm at s = 2 cm) where a body
 surface and an obstacle share a cell: keep ``padding`` and ``voxel_size`` of that order.
 With ``voxel_size = 0`` every point is classified on its own.
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import pinocchio as pin
 
@@ -100,59 +103,77 @@ class BodyGeometry:
         influence), and eta' of the latter points.
 
         For spheres both tests are |p - c_k|^2 <= T_k for some k, i.e.
-        min_k([p, 1] . [-2 c_k, |c_k|^2 - T_k]) + |p|^2 <= 0: one 4 x 2k matrix product and
-        a minimum per point, no square root. For the points between the two, eta' =
-        min_k(|p - c_k| - r_k) comes from the same product (its body half + |p|^2 + r_k^2 is
-        |p - c_k|^2), in float32 in coordinates centred on the body, as :meth:`distance`.
+        min_k([p, 1] . [-2 c_k, |c_k|^2 - T_k]) + |p|^2 <= 0 (T_k = r_k^2 for the body,
+        (r_k + influence)^2 for the range of influence): a 4 x k matrix product and a
+        minimum per point, no square root; the influence product only for the points
+        outside the body (on a robot in view, most cells are the robot). For the points
+        between the two, eta' = min_k(|p - c_k| - r_k) comes from the body product (plus
+        |p|^2 + r_k^2 it is |p - c_k|^2), in float32 in coordinates centred on the body, as
+        :meth:`distance`.
         """
         p = np.asarray(points).reshape(-1, 3)
-        m = p.shape[0]
-        if self.method != 'spheres' or m == 0:
+        if self.method != 'spheres' or p.shape[0] == 0:
             eta = self.distance(p)
             body = eta <= 0.0
             near = ~body & (eta <= influence)
             return body, near, eta[near]
+        return self.classify_columns(p.T, influence)
+
+    def classify_columns(self, cols: np.ndarray,
+                         influence: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`classify` of spheres for points given as a (3, m) array of x, y, z rows."""
+        m = cols.shape[1]
         lo, hi = self.bounds()
         centre = 0.5 * (lo + hi)
         c = (self.a - centre).astype(np.float32)
         cc = np.einsum('kj,kj->k', c, c)
-        k = len(self)
-        w = np.empty((2 * k, 4), dtype=np.float32)
-        w[:k, :3] = w[k:, :3] = -2.0 * c
-        w[:k, 3] = cc - self.radii**2
-        w[k:, 3] = cc - (self.radii + influence) ** 2
-        r2 = (self.radii**2).astype(np.float32)[:, None]
-        radii = self.radii.astype(np.float32)[:, None]
+        w_body = np.empty((len(self), 4), dtype=np.float32)
+        w_body[:, :3] = -2.0 * c
+        w_reach = w_body.copy()
+        w_body[:, 3] = cc - self.radii**2
+        w_reach[:, 3] = cc - (self.radii + influence) ** 2
         body = np.empty(m, dtype=bool)
         near = np.zeros(m, dtype=bool)
         etas = []
-        centre32 = centre.astype(np.float32)
+        centre32 = centre.astype(np.float32)[:, None]
         for s in range(0, m, _CHUNK):
-            x = np.empty((min(_CHUNK, m - s), 4), dtype=np.float32)
-            np.subtract(p[s:s + _CHUNK], centre32, out=x[:, :3], casting='same_kind')
-            x[:, 3] = 1.0
-            xx = np.einsum('mj,mj->m', x[:, :3], x[:, :3])
-            q = w @ x.T  # (2k, chunk)
-            inside = q[:k].min(axis=0) + xx <= 0.0
-            reach = np.flatnonzero((q[k:].min(axis=0) + xx <= 0.0) & ~inside)
-            d = q[:k, reach]  # -> |p - c_k| - r_k for the points in reach
-            d += r2
+            # [p - centre, 1] as a 4 x chunk array: the products below run over whole rows
+            x = np.empty((4, min(_CHUNK, m - s)), dtype=np.float32)
+            np.subtract(cols[:, s:s + _CHUNK], centre32, out=x[:3], casting='same_kind')
+            x[3] = 1.0
+            xx = x[0] * x[0]
+            xx += x[1] * x[1]
+            xx += x[2] * x[2]
+            q = w_body @ x  # (k, chunk): |p - c_k|^2 - |p|^2 - r_k^2
+            inside = q.min(axis=0) + xx <= 0.0
+            body[s:s + _CHUNK] = inside
+            # the influence test only for the points outside the body (most are inside)
+            out = (~inside).nonzero()[0]
+            qr = w_reach @ x[:, out]
+            reach = out[qr.min(axis=0) + xx[out] <= 0.0]
+            if reach.size == 0:
+                continue
+            d = q[:, reach]  # -> |p - c_k| - r_k for the points in reach
+            d += (self.radii**2).astype(np.float32)[:, None]
             d += xx[reach]
             np.maximum(d, 0.0, out=d)
             np.sqrt(d, out=d)
-            d -= radii
-            eta = d.min(axis=0) if reach.size else np.zeros(0, dtype=np.float32)
+            d -= self.radii.astype(np.float32)[:, None]
+            eta = d.min(axis=0)
             # float32 rounding at either boundary: the distance has the last word
-            inside[reach[eta <= 0.0]] = True
+            body[s + reach[eta <= 0.0]] = True
             keep = (eta > 0.0) & (eta <= influence)
-            body[s:s + _CHUNK] = inside
             near[s + reach[keep]] = True
             etas.append(eta[keep])
+        if not etas:
+            return body, near, np.zeros(0)
         return body, near, np.concatenate(etas).astype(np.float64)
 
     def bounds(self, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned box holding every element grown by ``margin`` (m)."""
         r = (self.radii + margin)[:, None]
+        if self.a is self.b:  # spheres
+            return (self.a - r).min(axis=0), (self.a + r).max(axis=0)
         lo = np.minimum(self.a - r, self.b - r).min(axis=0)
         hi = np.maximum(self.a + r, self.b + r).max(axis=0)
         return lo, hi
@@ -211,17 +232,42 @@ class BodyFilter:
         self._shape_a = np.array([s.a for s in robot.shapes], dtype=float).reshape(-1, 3)
         self._shape_b = np.array([s.b for s in robot.shapes], dtype=float).reshape(-1, 3)
         self._shape_r = np.array([s.radius for s in robot.shapes], dtype=float)
+        self._sphere_radii = self.layout.radii + self.padding
+        self._capsule_radii = self._shape_r + self.padding
+        self._sphere_radii.flags.writeable = self._capsule_radii.flags.writeable = False
         self.grid = VoxelGrid(voxel_size) if voxel_size > 0 else None
+        # the forward kinematics of geometry(), on a work area of this filter's own
+        self._model = robot.model
+        self._data = robot.model.createData()
+
+    def _placements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations (njoints x 3 x 3) and origins (njoints x 3) of every joint frame in the
+        base frame at the full configuration ``q`` (Step 2; Pinocchio forward kinematics)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self._model.nq,):
+            raise ValueError(f'q has shape {q.shape}, expected ({self._model.nq},)')
+        pin.forwardKinematics(self._model, self._data, q)
+        h = np.array([m.homogeneous for m in self._data.oMi])  # one read per joint
+        return np.ascontiguousarray(h[:, :3, :3]), np.ascontiguousarray(h[:, :3, 3])
 
     def geometry(self, q: np.ndarray, state: KinematicState | None = None) -> BodyGeometry:
-        """The padded body (Steps 2-5) at the full configuration ``q``."""
-        state = state or self.robot.compute(q, jacobians=False)
+        """The padded body (Steps 2-5) at the full configuration ``q`` (or at ``state``, a
+        forward kinematics already computed for it)."""
+        if state is not None:
+            rotations, origins = state.rotations, state.origins
+        else:
+            rotations, origins = self._placements(q)
+
+        def points(joints: np.ndarray, local: np.ndarray) -> np.ndarray:
+            # as KinematicState.points: p = R_j local + o_j
+            return np.einsum('kij,kj->ki', rotations[joints], local) + origins[joints]
+
         if self.method == 'spheres':
-            centres = self.layout.centres(state)
-            return BodyGeometry('spheres', centres, centres, self.layout.radii + self.padding)
-        a = state.points(self._shape_joints, self._shape_a)
-        b = state.points(self._shape_joints, self._shape_b)
-        return BodyGeometry('capsules', a, b, self._shape_r + self.padding)
+            centres = points(self.layout.joints, self.layout.local)
+            return BodyGeometry('spheres', centres, centres, self._sphere_radii)
+        a = points(self._shape_joints, self._shape_a)
+        b = points(self._shape_joints, self._shape_b)
+        return BodyGeometry('capsules', a, b, self._capsule_radii)
 
     def apply(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
         """Filter a cloud (k x 3, base frame) against the body at its stamp."""
@@ -231,24 +277,31 @@ class BodyFilter:
             empty = np.zeros(0)
             return FilterResult(pts, empty, FilterCounts(0, 0, 0, 0, 0, 0))
         lo, hi = geometry.bounds(self.influence_range)
-        cols = np.ascontiguousarray(pts.T)
-        inside = cols[0] >= np.float32(lo[0])
-        inside &= cols[0] <= np.float32(hi[0])
+        # lo <= p <= hi on every axis, in float32 (NaN fails), on x, y, z rows (OpenCV's
+        # transpose beats numpy's copy of a transposed view)
+        cols = cv2.transpose(pts)
+        lo, hi = lo.astype(np.float32), hi.astype(np.float32)
+        inside = cols[0] >= lo[0]
+        inside &= cols[0] <= hi[0]
         for axis in (1, 2):
             c = cols[axis]
-            inside &= c >= np.float32(lo[axis])
-            inside &= c <= np.float32(hi[axis])
-        idx = np.flatnonzero(inside)
+            inside &= c >= lo[axis]
+            inside &= c <= hi[axis]
+        idx = inside.nonzero()[0]
         far = n - idx.size
+        cols = np.take(cols, idx, axis=1)  # (3, points in the box)
         if self.grid is not None:
-            vox = self.grid.downsample(tuple(np.take(cols[axis], idx) for axis in range(3)))
+            vox = self.grid.downsample(cols)
             idx, counts = idx[vox.index], vox.counts
+            cols = np.take(cols, vox.index, axis=1)
         else:
             counts = np.ones(idx.size, dtype=np.intp)
-        centres = pts[idx]
-        body, near, eta = geometry.classify(centres, self.influence_range)
+        if geometry.method == 'spheres' and idx.size:
+            body, near, eta = geometry.classify_columns(cols, self.influence_range)
+        else:
+            body, near, eta = geometry.classify(pts[idx], self.influence_range)
         far += int(counts[~body & ~near].sum())
-        keep = np.flatnonzero(near)
+        keep = near.nonzero()[0]
         capped = 0
         if keep.size > self.max_points:  # keep the points nearest to the robot
             order = np.argpartition(eta, self.max_points - 1)
@@ -257,4 +310,4 @@ class BodyFilter:
         counts_out = FilterCounts(points_in=n, body=int(counts[body].sum()), out_of_range=far,
                                   capped=capped, kept=int(counts[keep].sum()),
                                   points_out=int(keep.size))
-        return FilterResult(centres[keep], eta, counts_out)
+        return FilterResult(pts[idx[keep]], eta, counts_out)
