@@ -1,8 +1,10 @@
 # A short scenario for the --ros test: regulation at p0 while a person who already stands in
 # front of the left arm (x = 1.2 m, in the Kinect's view) reaches for the tool after 1.5 s.
+# (8 s: the live pipeline on 2 cores can leave the arm slowed by stale data for a while; the
+# return after the reach, which ends at 3.5 s, has 4.5 s).
 name: test_reach_ros
 description: The person stands by the arm from the start and reaches for the tool at 1.5 s.
-duration: 6.0
+duration: 8.0
 seed: 7
 task: {mode: regulation, position: [0.816, 0.656, 1.337], orientation: [0.0, 0.0, 0.0, 1.0]}
 avoidance: true

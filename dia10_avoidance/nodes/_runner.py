@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -18,6 +19,17 @@ from rclpy.node import Node
 from ..core.params import ConfigError
 
 EXIT_CONFIG = 2
+SHUTDOWN_WAIT = 1.0  # s, how long an exception may precede the context's shutdown
+
+
+def _shut_down(node: Node, wait: float) -> bool:
+    """True when ``node``'s context is shut down now or within ``wait`` seconds."""
+    deadline = time.monotonic() + wait
+    while node.context.ok():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def run(factory: Callable[[], Node], args: Sequence[str] | None = None,
@@ -49,7 +61,9 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None,
     except Exception:
         # rclpy can raise from a take in flight while Ctrl-C / SIGTERM shuts the context
         # down (seen: RuntimeError 'Unable to convert call argument'); that is a clean stop.
-        if node is None or node.context.ok():
+        # The signal handler shuts the context down from its own thread, so the exception
+        # can arrive just before the context says so: wait for it briefly.
+        if node is None or not _shut_down(node, SHUTDOWN_WAIT):
             raise
     finally:
         if node is not None:
