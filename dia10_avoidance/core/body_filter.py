@@ -132,6 +132,8 @@ class BodyGeometry:
         w_reach = w_body.copy()
         w_body[:, 3] = cc - self.radii**2
         w_reach[:, 3] = cc - (self.radii + influence) ** 2
+        r32 = self.radii.astype(np.float32)[:, None]
+        r2_32 = (self.radii**2).astype(np.float32)[:, None]
         body = np.empty(m, dtype=bool)
         near = np.zeros(m, dtype=bool)
         etas = []
@@ -154,11 +156,11 @@ class BodyGeometry:
             if reach.size == 0:
                 continue
             d = q[:, reach]  # -> |p - c_k| - r_k for the points in reach
-            d += (self.radii**2).astype(np.float32)[:, None]
+            d += r2_32
             d += xx[reach]
             np.maximum(d, 0.0, out=d)
             np.sqrt(d, out=d)
-            d -= self.radii.astype(np.float32)[:, None]
+            d -= r32
             eta = d.min(axis=0)
             # float32 rounding at either boundary: the distance has the last word
             body[s + reach[eta <= 0.0]] = True

@@ -367,8 +367,10 @@ class ReactiveController:
         # 4. obstacles, and speed and separation monitoring
         links = None
         ee = None
-        query = np.vstack([frame.centres, frame.tool_position[None]])
-        if obstacles is not None and len(obstacles) and self._reach > 0.0:
+        # the sphere centres and the tool point, for the fields and the monitor
+        query = (np.vstack([frame.centres, frame.tool_position[None]])
+                 if obstacles is not None and len(obstacles) else None)
+        if query is not None and self._reach > 0.0:
             links, ee = obstacle_fields(self.points, frame, obstacles, self._reach,
                                         self._link_field, self._ee_field, self.kernel, query)
         if (links is not None and links.active) or (ee is not None and ee.active):
@@ -578,8 +580,8 @@ class ReactiveController:
             speeds.append(float(tool_normal @ (frame.jacobian[:3] @ u)))
         return max(speeds)
 
-    def _monitor(self, frame: ControlFrame, query: np.ndarray, obstacles: ObstacleSet | None,
-                 t: float) -> SsmOutput:
+    def _monitor(self, frame: ControlFrame, query: np.ndarray | None,
+                 obstacles: ObstacleSet | None, t: float) -> SsmOutput:
         """One step of the monitor (S1-S8): separation d from the control spheres' surfaces
         (and the tool point, the last row of ``query``) to the nearest obstacle point within
         ``ssm.monitor_range``, the person's speed toward that robot point from the tracked
@@ -590,7 +592,7 @@ class ReactiveController:
         a single point of unknown speed would otherwise stop the arm (S_p at 1.6 m/s is
         about 1 m) and keep it from resuming."""
         tree = None if obstacles is None else obstacles.separation_tree
-        if tree is None:
+        if tree is None or query is None:
             self._monitored = (np.zeros(0, dtype=int), np.zeros((0, 3)), None, np.zeros(0),
                                math.inf)
             return self.ssm.step(t, math.inf, 0.0, 0.0)
