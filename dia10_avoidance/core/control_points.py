@@ -87,6 +87,10 @@ class ControlPoints:
         self._mask = np.array([[1.0 if int(c) in sup else 0.0
                                 for c in robot.controlled_pin_joints] for sup in supports])
         self._mask.setflags(write=False)
+        # Spheres moved by at least two controlled joints: the arm's own links, not the torso
+        # or the parked arm, which only the first (torso) joint moves.
+        self.arm_spheres = self._mask.sum(axis=1) >= 2.0
+        self.arm_spheres.setflags(write=False)
         # Spheres grouped by link (the shape they come from), padded with -1, for the
         # link-obstacle distance eta_L,O = min over the link's spheres (eq. 16).
         index = self.layout.shape_index

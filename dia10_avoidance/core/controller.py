@@ -67,7 +67,7 @@ from .pose_control import clamp_norm, orientation_error, pose_control, position_
 from .pseudo_inverse import solve_compiled, weighted_pseudo_inverse
 from .references import PathLimits, PoseSample, ReferenceGenerator
 from .ssm import SsmMonitor, SsmOutput
-from .yielding import YieldingOffset
+from .yielding import YieldingOffset, link_yield_velocity
 
 _STATUS: dict[int, ControllerStatus] = {}
 
@@ -209,7 +209,8 @@ class ReactiveController:
         per cloud, in time order (a stamp that goes back restarts the tracker). ``pause`` is
         called between the pieces of the work (the node lets its control loop run there)."""
         obs = self.cfg.obstacles
-        built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause)
+        built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause,
+                                  obs.min_points)
         if self.ssm is not None:
             # the monitor's own index: every point of the groups it counts (not noise), for
             # one nearest-point query per cycle over its longer range
@@ -412,7 +413,11 @@ class ReactiveController:
         e_law = e_p
         offset = None
         if self.yielding is not None:
-            offset, offset_rate = self.yielding.step(f_r, dt)
+            push = f_r
+            if cfg.ee_yield.links and links is not None and links.active:
+                drive = self._link_yield(frame, theta_c, links)
+                push = drive if f_r is None else f_r + drive
+            offset, offset_rate = self.yielding.step(push, dt)
             e_law = e_p + offset
             feed_forward = feed_forward + offset_rate
         v_c = pose_control(e_law, feed_forward, e_o, speed * ref.angular_velocity,
@@ -484,6 +489,27 @@ class ReactiveController:
         # keep escaping to the side chosen when the escape began
         self._escape_side = result.side if result.rotation > 0.0 else None
         return result.velocity, result
+
+    def _link_yield(self, frame: ControlFrame, theta_c: np.ndarray,
+                    links: LinkRepulsion) -> np.ndarray:
+        """v_L of (Y3) (yielding.py): the tool velocity of the joint motion that backs every
+        active (link, obstacle) pair of eq. (16) on the arm's own links away, for the yielding
+        offset to follow. Pairs on links only the first (torso) joint moves (the torso, the
+        parked arm) are left to the null space: the tool giving way would not move them."""
+        cfg = self.cfg
+        arm = self.points.arm_spheres[links.spheres]
+        if not arm.any():
+            return np.zeros(3)
+        spheres = links.spheres[arm]
+        diff = frame.centres[spheres] - links.points[arm]
+        norm = np.sqrt(np.einsum('ai,ai->a', diff, diff))
+        normals = diff / np.maximum(norm, 1e-9)[:, None]
+        grads = frame.distance_gradients(spheres, normals)
+        v_l, _ = link_yield_velocity(frame.jacobian, grads, links.eta[arm],
+                                     self._weights(theta_c),
+                                     cfg.ee_yield.link_speed, cfg.link_eta_lim, cfg.ee_b,
+                                     cfg.singularity.damping)
+        return v_l
 
     def _protective_stop(self, t: float, frame: ControlFrame, theta_c: np.ndarray,
                          links: LinkRepulsion | None,

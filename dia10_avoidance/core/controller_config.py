@@ -91,6 +91,10 @@ class ObstacleConfig:
     min_distance: float = param(
         0.01, 'eta of eq. (16-17) is floored here so the fields stay finite inside a sphere',
         low=0.001, low_open=False, high=0.5, unit='m')
+    min_points: int = param(
+        1, 'obstacles of fewer points are sensor noise and left out of the fields (1: every '
+        'point acts, as in the paper; the yielding reference would follow flying pixels)',
+        low=1, high=1000)
 
 
 @dataclass(frozen=True)
@@ -148,6 +152,12 @@ class YieldConfig:
                               'offsets can drive the local law into a joint limit it cannot '
                               'leave: 0.15-0.3 m stalled Experiment 2)', low=0.0,
                               low_open=True, high=1.0, unit='m')
+    links: bool = param(False, 'let the reference also give way to the link fields (Y3): '
+                        'the tool moves with the joint motion that backs every threatened '
+                        'link away (off: the links move only in the null space, eq. 14-15)')
+    link_speed: float = param(0.35, 'V of (Y3): speed at which a threatened link backs away '
+                              '(eq. 19 profile over link_eta_lim)', low=0.0, low_open=True,
+                              high=2.0, unit='m/s')
 
 
 @dataclass(frozen=True)

@@ -57,3 +57,41 @@ class YieldingOffset:
             new *= self.max_offset / norm
         self.offset = new
         return new.copy(), (new - previous) / dt
+
+
+def link_yield_velocity(jacobian: np.ndarray, gradients: np.ndarray, eta: np.ndarray,
+                        weights: np.ndarray, speed: float, reach: float, slope: float,
+                        damping: float, orientation_weight: float = 1.0
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """The tool velocity that lets the threatened links back away (Y3), and its joint motion.
+
+    The paper moves the links only in the null space of the task (eq. 14-15). A link the
+    task pins (a forearm between a pinned tool and a pinned shoulder) then cannot give way:
+    on the DIA10 a hand reaching for link 4 moved it by 2 cm. Here each active (link,
+    obstacle) pair i of eq. (16) asks its nearest sphere to back away with eq. (19)'s
+    profile, while the tool keeps its orientation:
+
+        grad eta_i . u = V / (1 + exp((2 eta_i / rho - 1) b)),   w_o J_o u = 0,      (Y3)
+
+    solved by weighted damped least squares, u_L = W^-1 A^T (A W^-1 A^T + l^2 I)^-1 b
+    (W of eq. 8-9, so joints near a limit move least). The tool moves with u_L at
+    v_L = J_p u_L, and that is what the yielding offset follows: o_dot = f_r + v_L - k_y o
+    (Y1 with the links' drive), so the task gives way exactly as far as the links need
+    (up to o_max), and the null-space law of eq. (14-15) still acts on top.
+
+    ``jacobian``: J (6 x n, eq. 4). ``gradients``: grad eta_i = J_c,i^T n_i (a x n), n_i
+    the unit vector from the obstacle point to the sphere centre. ``eta``: eta'_i (a,) m.
+    ``weights``: the diagonal of W (n,). ``speed`` V (m/s), ``reach`` rho (m), ``slope``
+    b, ``damping`` l. Returns v_L (3,) m/s and u_L (n,) rad/s; zeros when a = 0.
+    """
+    n = jacobian.shape[1]
+    if gradients.shape[0] == 0:
+        return np.zeros(3), np.zeros(n)
+    x = np.minimum((np.maximum(eta, 0.0) * (2.0 / reach) - 1.0) * slope, 50.0)
+    rhs = np.concatenate([speed / (1.0 + np.exp(x)), np.zeros(3)])
+    rows = np.vstack([gradients, orientation_weight * jacobian[3:]])
+    w_inv = 1.0 / weights
+    aw = rows * w_inv[None, :]
+    gram = aw @ rows.T + damping * damping * np.eye(rows.shape[0])
+    u = aw.T @ np.linalg.solve(gram, rhs)
+    return jacobian[:3] @ u, u
