@@ -67,6 +67,7 @@ controller:
       cluster_tolerance: 0.1     # m, touching voxels of this size are one obstacle
       max_obstacles: 16
       min_distance: 0.01         # m, floor of eta (fields finite inside a sphere)
+      min_points: 1              # smaller point groups are noise, not obstacles (1: the paper)
     reference:
       mode: regulation           # regulation (Experiment 1) | waypoints (Experiment 2)
       # Experiment 2: a 0.2 m square in the plane x = 0.816 m around p0 (x, y, z per point)
@@ -83,6 +84,8 @@ controller:
       enabled: false
       return_rate: 2.0           # 1/s, k_y: the offset relaxes back to the task
       max_offset: 0.1            # m (larger offsets stalled Experiment 2 at a joint limit)
+      links: false               # the links' fields drive the offset too (Y3)
+      link_speed: 0.35           # m/s, V of Y3
     tracking:                    # obstacle velocities for escape and SSM (docs/escape_and_ssm.md)
       voxel_size: 0.05           # m
       cluster_radius: 0.1        # m

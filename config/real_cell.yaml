@@ -58,6 +58,9 @@ controller:
   ros__parameters:
     ee_yield:                    # give way by centimetres, not f_r/K_p = 5 mm (core/yielding.py)
       enabled: true
+      links: true                # and for the arm's links, not only the tool (Y3)
+    obstacles:                   # a point group this small is a flying pixel: the yielding
+      min_points: 5              # reference must not follow it (ssm.min_points likewise)
     escape:                      # turn the reaction away from a fast person's path
       enabled: true
     ssm:                         # ISO/TS 15066: slow down, protective stop below S_p

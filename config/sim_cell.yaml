@@ -67,6 +67,9 @@ controller:
     goal_orientation: [0.0, 0.0, 0.0, 1.0]   # R0 = I
     ee_yield:                    # the live cell gives way by centimetres (core/yielding.py)
       enabled: true
+      links: true                # and for the arm's links, not only the tool (Y3)
+    obstacles:                   # a point group this small is a flying pixel: the yielding
+      min_points: 5              # reference must not follow it (ssm.min_points likewise)
     escape:                      # turn the reaction away from a fast person's path
       enabled: true
     reference:

@@ -69,6 +69,9 @@ controller:
   ros__parameters:
     ee_yield:                    # give way by centimetres, not f_r/K_p = 5 mm (core/yielding.py)
       enabled: true
+      links: true                # and for the arm's links, not only the tool (Y3)
+    obstacles:                   # a point group this small is a flying pixel: the yielding
+      min_points: 5              # reference must not follow it (ssm.min_points likewise)
     escape:                      # turn the reaction away from a fast person's path
       enabled: true
     goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1

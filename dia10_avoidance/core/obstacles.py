@@ -125,8 +125,10 @@ class ObstacleSet:
     @classmethod
     def build(cls, points: np.ndarray, time: float, cluster_tolerance: float = 0.1,
               max_obstacles: int = 16,
-              pause: Callable[[], object] | None = None) -> ObstacleSet:
-        """Group and index ``points`` (k x 3, m, base frame); non-finite rows are dropped.
+              pause: Callable[[], object] | None = None, min_points: int = 1) -> ObstacleSet:
+        """Group and index ``points`` (k x 3, m, base frame); non-finite rows are dropped,
+        and so are groups of fewer than ``min_points`` points (sensor noise: an isolated
+        flying pixel; 1 keeps every point, as the paper does).
 
         ``pause``, when given, is called between the steps (each well under a millisecond
         at 20k points): a node's real-time loop can run there (nodes/_realtime.py).
@@ -141,6 +143,14 @@ class ObstacleSet:
         pause()
         count = int(labels.max()) + 1
         sizes = np.bincount(labels, minlength=count)
+        if min_points > 1 and sizes.min() < min_points:
+            keep = sizes[labels] >= min_points
+            if not keep.any():
+                return cls.empty(time)
+            pts = pts[keep]
+            _, labels = np.unique(labels[keep], return_inverse=True)
+            count = int(labels.max()) + 1
+            sizes = np.bincount(labels, minlength=count)
         order = np.argsort(-sizes, kind='stable')
         if count > max_obstacles:  # merge the smallest into the last kept slot
             rank = np.empty(count, dtype=int)

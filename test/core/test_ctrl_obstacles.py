@@ -47,6 +47,21 @@ def test_beyond_max_obstacles_the_smallest_merge_and_no_point_is_lost():
     assert sizes[:2] == [17, 16]  # the two largest kept as they are
 
 
+def test_groups_below_min_points_are_noise_and_left_out():
+    """obstacles.min_points: isolated flying pixels (groups of 1-4 points) act on nothing;
+    the person-sized group is kept whole, and nearest() no longer sees the noise."""
+    person = blob([0, 0, 1], 400, 0.05, 3)
+    pixels = np.array([[1.0, 0.0, 1.0], [1.0, 1.0, 1.0], [1.02, 1.0, 1.0], [0.0, -1.0, 0.3]])
+    pts = np.vstack([person, pixels])
+    every = ObstacleSet.build(pts, 0.0, cluster_tolerance=0.1)
+    assert len(every) == 4  # the paper's default: every point acts
+    obs = ObstacleSet.build(pts, 0.0, cluster_tolerance=0.1, min_points=5)
+    assert len(obs) == 1 and obs.obstacles[0].points.shape[0] == 400
+    dist, _ = obs.nearest(np.array([[1.0, 0.0, 1.05]]), 0.5)
+    assert np.isinf(dist).all()  # the flying pixel 5 cm away is gone, the person is 1 m off
+    assert len(ObstacleSet.build(pixels, 0.0, cluster_tolerance=0.1, min_points=5)) == 0
+
+
 def test_nearest_matches_brute_force():
     rng = np.random.default_rng(3)
     clouds = [blob([0, 0, 0], 3000, 0.1, 4), blob([1.0, 0.5, 0], 20, 0.02, 5),
