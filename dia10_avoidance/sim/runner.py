@@ -133,6 +133,9 @@ class Series:
     robot_capsule: np.ndarray  # (N,) index into RobotModel.shapes of the closest capsule
     person_capsule: np.ndarray  # (N,) index into Crowd.labels
     status: np.ndarray  # (N,) ControllerStatus codes
+    # (N,) m, the least gap the controller sensed: sphere surfaces (eta') and the tool
+    # point to their nearest obstacle points within the fields' range (inf: nothing there)
+    sensed: np.ndarray
 
     @classmethod
     def empty(cls, steps: int, n: int) -> Series:
@@ -142,7 +145,8 @@ class Series:
         return cls(np.zeros(steps), nan(steps, n), nan(steps, n), nan(steps, n),
                    nan(steps, 3), nan(steps, 3), nan(steps, 3), nan(steps),
                    np.full(steps, np.inf), np.full(steps, -1, dtype=int),
-                   np.full(steps, -1, dtype=int), np.zeros(steps, dtype=np.int8))
+                   np.full(steps, -1, dtype=int), np.zeros(steps, dtype=np.int8),
+                   np.full(steps, np.inf))
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -303,6 +307,7 @@ class ScenarioRunner:
                 series.velocity[k] = drive.velocity
                 series.u[k] = out.u
                 series.status[k] = int(out.status)
+                series.sensed[k] = _sensed_gap(out)
                 if out.frame is not None:
                     series.p[k] = out.frame.tool_position
                 if out.reference is not None:
@@ -363,6 +368,16 @@ def run_scenario(scenario: Scenario) -> RunResult:
     return ScenarioRunner(scenario).run()
 
 
+def _sensed_gap(out: Any) -> float:
+    """The least gap (m) the controller sensed in one cycle (inf: nothing in range)."""
+    gap = math.inf
+    if out.links is not None and out.links.clearance.size:
+        gap = min(gap, float(out.links.clearance.min()))
+    if out.ee is not None:
+        gap = min(gap, float(out.ee.clearance))
+    return gap
+
+
 def _fill_skipped(series: Series, evaluated: np.ndarray) -> None:
     """Linear interpolation of the clearance (and p where missing) between evaluated steps."""
     idx = np.flatnonzero(evaluated & np.isfinite(series.clearance))
@@ -396,7 +411,10 @@ def summarise(series: Series, scenario: Scenario, model: RobotModel,
         out['min_clearance'] = {
             'distance_m': float(clear[k]), 'time_s': float(t[k]),
             'robot_part': shapes[int(series.robot_capsule[k])].name,
-            'person_part': labels[int(series.person_capsule[k])]}
+            'person_part': labels[int(series.person_capsule[k])],
+            # what the controller sensed then (None: nothing within the fields' range)
+            'sensed_m': (float(series.sensed[k]) if math.isfinite(series.sensed[k])
+                         else None)}
         hit = clear <= 0.0
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
         out['collisions'] = {
@@ -405,7 +423,7 @@ def summarise(series: Series, scenario: Scenario, model: RobotModel,
             'deepest_m': float(-clear.min()) if hit.any() else 0.0}
     else:
         out['min_clearance'] = {'distance_m': None, 'time_s': None, 'robot_part': None,
-                                'person_part': None}
+                                'person_part': None, 'sensed_m': None}
         out['collisions'] = {'any': False, 'steps': 0, 'duration_s': 0.0,
                              'first_time_s': None, 'deepest_m': 0.0}
     # errors
