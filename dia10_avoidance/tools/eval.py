@@ -10,7 +10,8 @@ under each variant, applied as scenario overrides of the controller section:
   none          avoidance off (links and end effector), escape, SSM and ee_yield off
   paper         the paper's law: link and end-effector repulsion (eq. 14-22), nothing else
   paper_escape  paper + the escape law (controller.escape) + the yielding reference
-                (controller.ee_yield, the tool actually gives way)
+                (controller.ee_yield, the tool actually gives way, also for the arm's
+                links: ee_yield.links, Y3)
   full          paper_escape + speed and separation monitoring (controller.ssm)
 
 The runs go through a process pool (``--jobs``, default 2; each run takes about real time).
@@ -58,16 +59,26 @@ VARIANT_NAMES = ('none', 'paper', 'paper_escape', 'full')
 # with the controller's safety wiring (core/controller_config.py).
 VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {
     'none': (False, {'escape.enabled': False, 'ssm.enabled': False,
-                     'ee_yield.enabled': False}),
+                     'ee_yield.enabled': False, 'ee_yield.links': False}),
     'paper': (True, {'escape.enabled': False, 'ssm.enabled': False,
-                     'ee_yield.enabled': False}),
+                     'ee_yield.enabled': False, 'ee_yield.links': False}),
     'paper_escape': (True, {'escape.enabled': True, 'ssm.enabled': False,
-                            'ee_yield.enabled': True}),
-    'full': (True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True}),
+                            'ee_yield.enabled': True, 'ee_yield.links': True,
+                            'obstacles.min_points': 5}),
+    'full': (True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True,
+                    'ee_yield.links': True, 'obstacles.min_points': 5}),
 }
 # Parameter values tuned for the suite, per variant (controller keys, dotted). Each entry
 # says why (docs/evaluation.md, 'Tuning'); the core laws are never changed here.
-TUNING: dict[str, dict[str, Any]] = {}
+TUNING: dict[str, dict[str, Any]] = {
+    # The shipped o_max = 0.1 m dates from Experiment 2 stalling at a joint limit with 0.15
+    # and 0.3 m; with the links' drive (Y3) and obstacles.min_points, Experiment 2 and s12
+    # finish with 0.3 m, and the tool keeps about twice the clearance from a hand reaching
+    # for it (s01, s02: 0.065 -> 0.12 m). The profiles keep 0.1 m until a live cell has run
+    # with 0.3 m.
+    'paper_escape': {'ee_yield.max_offset': 0.3},
+    'full': {'ee_yield.max_offset': 0.3},
+}
 
 CLAIM_CLEARANCE = 0.15  # m, claim (b)
 CLAIM_SLOW = 0.5  # m/s, claim (b): scenarios with an approach speed up to this
@@ -202,6 +213,7 @@ def row_from_summary(summary: Mapping[str, Any], variant: str, scenario: str,
         'first_contact_s': col['first_time_s'], 'deepest_overlap_m': col['deepest_m'],
         'min_clearance_m': mc['distance_m'], 'min_clearance_time_s': mc['time_s'],
         'robot_part': mc['robot_part'], 'person_part': mc['person_part'],
+        'sensed_at_min_m': mc.get('sensed_m'),
         'leave_time_s': rec['leave_time_s'], 'time_to_recover_s': rec['time_to_recover_s'],
         'contact_moving_s': None, 'error_after_leave_m': None,
         'max_position_error_m': summary['position_error']['max'],
@@ -238,9 +250,12 @@ def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         why = []
         clear = r['min_clearance_m']
         if clear is not None and clear < CLAIM_CLEARANCE:
+            sensed = r.get('sensed_at_min_m')
+            seen = ('nothing sensed within range' if sensed is None
+                    else f'the controller sensed {sensed:.3f} m')
             why.append(f"clearance {clear:.3f} m < {CLAIM_CLEARANCE} m at "
                        f"{r['min_clearance_time_s']:.2f} s ({r['robot_part']} / "
-                       f"{r['person_part']})")
+                       f"{r['person_part']}; {seen})")
         if r['leave_time_s'] is not None:
             rec = r['time_to_recover_s']
             if rec is None:
@@ -259,8 +274,8 @@ def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
 
 # the table ------------------------------------------------------------------------------------
 
-COLUMNS = ('scenario', 'variant', 'v (m/s)', 'contact', 'min clear (m)', 'closest',
-           'recover (s)', 'e +2s (mm)', 'finish (s)')
+COLUMNS = ('scenario', 'variant', 'v (m/s)', 'contact', 'min clear (m)', 'sensed (m)',
+           'closest', 'recover (s)', 'e +2s (mm)', 'finish (s)')
 
 
 def _num(value: float | None, fmt: str) -> str:
@@ -283,7 +298,8 @@ def table_rows(rows: Iterable[Mapping[str, Any]]) -> list[list[str]]:
                    f"{r['time_to_recover_s']:.2f}")
         err = r['error_after_leave_m']
         out.append([r['scenario'], r['variant'], f"{r['approach_speed_m_s']:.1f}", contact,
-                    _num(r['min_clearance_m'], '+.3f'), closest, recover,
+                    _num(r['min_clearance_m'], '+.3f'),
+                    _num(r.get('sensed_at_min_m'), '+.3f'), closest, recover,
                     _num(None if err is None else 1e3 * err, '.1f'),
                     _num(r['finish_time_s'], '.2f')])
     return out

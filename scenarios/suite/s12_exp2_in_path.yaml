@@ -5,11 +5,13 @@
 # the right hand on its third corner (0.83, 0.756, 1.437) for 5 s, right where the tool is
 # going, then withdraws and walks away. Time to finish shows what the wait costs.
 # Approach speed: 0.5 m/s. Without avoidance: the tool runs into the hand.
+# Reach timing: the arm rises over 1.31 s, so the hand closes on the robot no faster than the
+# walking speed (test_eval checks it).
 name: suite_exp2_in_path
 description: >
   Experiment 2's rectangle while a person stands beside it and holds a hand on its third
   corner for 5 s, then withdraws and leaves.
-duration: 22.0
+duration: 23.2
 seed: 112
 profile: package://dia10_avoidance/config/dia10.yaml
 task:
@@ -28,13 +30,14 @@ people:
     start_time: 0.5
     speed: 0.5
     acceleration: 1.0
+    turn_rate: 1.5
     face: [0.83, 0.756]
     path:
       - {x: 1.12, y: -1.6}
-      - {x: 1.12, y: 0.6, pause: 7.2}
+      - {x: 1.12, y: 0.6, pause: 8.41}
       - {x: 1.12, y: -1.6}
     reach:
-      - {arm: right, start: 5.7, ramp: 0.7, duration: 5.0, target: [0.83, 0.756, 1.437]}
+      - {arm: right, start: 5.700, ramp: 1.31, duration: 5, target: [0.83, 0.756, 1.437]}
 cameras:
   - {name: kinect, width: 320, rate: 30.0, position: [2.25, 0.0, 0.96],
      rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]}

@@ -73,12 +73,43 @@ def test_suite_file_loads_and_is_physically_plausible(path):
     assert t[near[-1]] <= s.duration - 3.0, 'less than 3 s after the person leaves'
 
 
+@pytest.mark.parametrize('path', SUITE, ids=[p.stem for p in SUITE])
+def test_suite_reaches_close_no_faster_than_the_walking_speed(path):
+    """The approach speed in a file's name and in the claims is the walking ``speed``; a
+    reach must not close faster (before, every reach closed on the robot at 1.1-1.9 m/s
+    whatever the walking speed, so the speed sweep did not sweep). While each reach rises,
+    the person's nearest part closes on the robot held at its start pose at no more than
+    1.1 x the walking speed, and the slowest people (<= 0.5 m/s) are at least half as fast
+    as that (the reach is not made needlessly slow)."""
+    s = load_scenario(path)
+    model = robot_model(s)
+    robot = capsules(model.shapes, model.compute(start_configuration(s, model),
+                                                 jacobians=False))
+    dt = 0.01
+    t = np.arange(0.0, s.duration, dt)
+    d = np.array([capsule_distances(robot, s.people.capsules(ti)).min(axis=0) for ti in t])
+    for person in s.people.people:
+        name = person.motion.name
+        cols = [i for i, label in enumerate(s.people.labels) if label.startswith(name + '/')]
+        nearest = d[:, cols].min(axis=1)
+        closing = np.where(nearest[1:] <= s.metrics.leave_clearance,
+                           -np.diff(nearest) / dt, 0.0)
+        rising = np.zeros(t.size - 1, dtype=bool)
+        for r in person.reaches:
+            rising |= (t[1:] >= r.start) & (t[1:] <= r.start + r.ramp)
+        fastest = closing[rising].max()
+        assert fastest <= 1.1 * person.motion.speed, (name, fastest)
+        assert fastest >= 0.5 * person.motion.speed, (name, fastest)
+
+
 # variants -----------------------------------------------------------------------------------
 
 def test_variant_overrides_are_gated_by_the_controller_keys():
-    everything = {'escape.enabled', 'ssm.enabled', 'ee_yield.enabled'}
+    everything = {'escape.enabled', 'ssm.enabled', 'ee_yield.enabled', 'ee_yield.links',
+                  'obstacles.min_points'}
     assert ev.variant_overrides('full', everything, {}) == (
-        True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True})
+        True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True,
+               'ee_yield.links': True, 'obstacles.min_points': 5})
     assert ev.variant_overrides('none', everything, {})[0] is False
     # a layer the controller does not have is off already; a variant that needs it fails
     assert ev.variant_overrides('paper', {'ee_yield.enabled'}, {}) == (
@@ -123,7 +154,7 @@ def _row(scenario, variant, speed=0.3, clearance=0.2, collision=False, leave=5.0
             'first_contact_s': 3.0 if collision else None,
             'deepest_overlap_m': 0.02 if collision else 0.0, 'min_clearance_m': clearance,
             'min_clearance_time_s': 3.1, 'robot_part': 'arm_left_link_7_t_0',
-            'person_part': 'p/lower_arm_right', 'leave_time_s': leave,
+            'person_part': 'p/lower_arm_right', 'sensed_at_min_m': 0.3, 'leave_time_s': leave,
             'time_to_recover_s': recover}
 
 
@@ -151,6 +182,7 @@ def test_claims_fail_with_the_reason():
     assert b['result'] == 'FAIL'
     assert [f['scenario'] for f in b['failures']] == ['b', 'c', 'd']
     assert 'clearance 0.149' in b['failures'][0]['why']
+    assert 'sensed 0.300 m' in b['failures'][0]['why']  # the gap the controller saw
     assert '2.01 s' in b['failures'][1]['why']
     assert 'never' in b['failures'][2]['why']
     assert ev.check_claims([_row('a', 'paper')])['a']['result'] == 'SKIPPED'
@@ -161,10 +193,11 @@ def test_table_cells():
     r = {**_row('a', 'paper', 0.5, -0.0123, collision=True), 'error_after_leave_m': 0.0031,
          'finish_time_s': None}
     cells = ev.table_rows([r])[0]
-    assert cells == ['a', 'paper', '0.5', 'yes 0.40 s', '-0.012', 'link_7_t/lower_arm_right',
-                     '1.00', '3.1', '-']
-    assert ev.table_rows([{**r, 'time_to_recover_s': None}])[0][6] == 'never'
-    assert ev.table_rows([{**r, 'leave_time_s': None}])[0][6] == '-'
+    assert cells == ['a', 'paper', '0.5', 'yes 0.40 s', '-0.012', '+0.300',
+                     'link_7_t/lower_arm_right', '1.00', '3.1', '-']
+    assert ev.table_rows([{**r, 'time_to_recover_s': None}])[0][7] == 'never'
+    assert ev.table_rows([{**r, 'leave_time_s': None}])[0][7] == '-'
+    assert ev.table_rows([{**r, 'sensed_at_min_m': None}])[0][5] == '-'
     text = ev.format_table([r, r])
     assert text.splitlines()[0].split()[:2] == ['scenario', 'variant']
     assert len(text.splitlines()) == 4
