@@ -3,7 +3,7 @@
 # tool from the camera's side (the speed sweep s01-s05 differs only in speed, acceleration and
 # timing). The person walks in along -x beside the Kinect, left of the camera-to-tool line
 # (y = 0.85 m), decelerating at 1.2 m/s^2; the Kinect sees nothing nearer than 0.8 m, so the
-# person appears at x = 1.45 m. They stop with the torso about 0.2 m from the tool (if the arm
+# person appears at x = 1.45 m. They stop with the torso 0.15 m from the arm (if the arm
 # did not move), reach for the tool with the left hand, the arm in the Kinect's view (the hand
 # ends 2 cm inside the tool's surface if the arm stays), withdraw and walk back out.
 # Approach speed: 0.8 m/s (walking). Without avoidance: the hand touches the tool.
