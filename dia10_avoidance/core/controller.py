@@ -21,7 +21,9 @@ One cycle of :meth:`ReactiveController.step` (time ``t`` in seconds on any monot
 6. v_c = [K_p e_p + p_d_dot + f_r; K_o e_o + omega_d] (eq. 11, 13, 21-22), ||v_p|| and
    ||v_o|| capped at the tool speed limits (direction kept). With ``escape.enabled`` f_r of
    eq. (21) is first turned away from a fast obstacle's path (escape.py, E1-E8) using
-   d f_r/dt and the tracked velocity of the obstacle nearest the tool.
+   d f_r/dt and the tracked velocity of the obstacle nearest the tool. With
+   ``ee_yield.enabled`` eq. (22) acts on p_d + o, the yielding offset o following f_r and,
+   with ``ee_yield.links``, the tool velocity that backs the threatened links away (Y1-Y3).
 7. u_task = J_w^+ v_c with W of eq. (8-9), damped near singularities (eq. 7);
    u_null = alpha J_w^# W^-1 sigma, sigma of eq. (16-17) (eq. 14-15).
 8. Limits (motion_limits.py): velocity, acceleration, position guard.
