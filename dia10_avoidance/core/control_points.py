@@ -49,6 +49,16 @@ class ControlFrame:
     _world_jacobian: np.ndarray  # (6, n) WORLD-frame joint columns
     _mask: np.ndarray  # (m, n) 1 where column c moves sphere k
 
+    @property
+    def world_jacobian(self) -> np.ndarray:
+        """(6, n) the joint columns in the WORLD frame (what distance_gradients uses)."""
+        return self._world_jacobian
+
+    @property
+    def support_mask(self) -> np.ndarray:
+        """(m, n) 1 where controlled joint c moves sphere k."""
+        return self._mask
+
     def distance_gradients(self, spheres: np.ndarray, normals: np.ndarray) -> np.ndarray:
         """grad eta = J_c^T n (k x n) for the spheres ``spheres`` and unit normals (k x 3)."""
         p = self.centres[spheres]

@@ -135,13 +135,12 @@ def free_mask(weights: JointWeights) -> np.ndarray:
 
 
 @compiled
-def _solve_kernel(jacobian, theta, lower, upper, span2, weight_max, floor, free, threshold,
-                  damping_max, v_c, sigma, null_prev, has_sigma,
-                  has_null):  # pragma: no cover - compiled
-    """JointWeights.__call__, weighted_pseudo_inverse, solve, null_motion, project."""
+def weights_inv_sqrt_kernel(theta, lower, upper, span2, weight_max, floor,
+                            free):  # pragma: no cover - compiled
+    """W^-1/2 of eq. (8-9) as JointWeights.__call__ computes W (its arrays as arguments)."""
     n = theta.shape[0]
     w_inv_sqrt = np.empty(n)
-    for i in range(n):  # eq. (8-9), JointWeights
+    for i in range(n):
         if free[i]:
             w = 1.0
         else:
@@ -151,6 +150,22 @@ def _solve_kernel(jacobian, theta, lower, upper, span2, weight_max, floor, free,
             grad = span2[i] * abs(down - up) / max(4.0 * prod * prod, floor)
             w = min(1.0 + grad, weight_max) if min(up, down) > 0.0 else weight_max
         w_inv_sqrt[i] = 1.0 / math.sqrt(w)
+    return w_inv_sqrt
+
+
+def weight_arrays(weights: JointWeights) -> tuple:
+    """The arguments after theta of :func:`weights_inv_sqrt_kernel` for ``weights``."""
+    return (weights.lower, weights.upper, weights._span2, weights.weight_max, weights._FLOOR,
+            free_mask(weights))
+
+
+@compiled
+def _solve_kernel(jacobian, theta, lower, upper, span2, weight_max, floor, free, threshold,
+                  damping_max, v_c, sigma, null_prev, has_sigma,
+                  has_null):  # pragma: no cover - compiled
+    """JointWeights.__call__, weighted_pseudo_inverse, solve, null_motion, project."""
+    n = theta.shape[0]
+    w_inv_sqrt = weights_inv_sqrt_kernel(theta, lower, upper, span2, weight_max, floor, free)
     scaled = jacobian * w_inv_sqrt
     u, s, vt = np.linalg.svd(scaled, full_matrices=True)
     m = s.shape[0]

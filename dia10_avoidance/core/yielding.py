@@ -26,6 +26,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .compiled import AVAILABLE as KERNEL_AVAILABLE
+from .compiled import compiled
+from .joint_weights import JointWeights
+from .pseudo_inverse import weight_arrays, weights_inv_sqrt_kernel
+
 
 class YieldingOffset:
     """The offset o of (Y1), stepped with the cycle time ``dt`` given by the caller."""
@@ -95,3 +100,77 @@ def link_yield_velocity(jacobian: np.ndarray, gradients: np.ndarray, eta: np.nda
     gram = aw @ rows.T + damping * damping * np.eye(rows.shape[0])
     u = aw.T @ np.linalg.solve(gram, rhs)
     return jacobian[:3] @ u, u
+
+
+def link_yield_compiled(jacobian: np.ndarray, world_jacobian: np.ndarray, mask: np.ndarray,
+                        centres: np.ndarray, spheres: np.ndarray, points: np.ndarray,
+                        eta: np.ndarray, weights: JointWeights, theta: np.ndarray,
+                        speed: float, reach: float, slope: float, damping: float,
+                        orientation_weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`link_yield_velocity` for the pairs (sphere ``spheres[i]``, obstacle point
+    ``points[i]``), grad eta_i = J_c^T n_i formed as ControlFrame.distance_gradients forms
+    it (from ``world_jacobian``, ``mask`` and ``centres`` of the frame), W =
+    ``weights(theta)``: one compiled call (numpy where numba is not available)."""
+    if not KERNEL_AVAILABLE:
+        grads = _gradients(world_jacobian, mask, centres, spheres, points)
+        return link_yield_velocity(jacobian, grads, eta, weights(theta), speed, reach,
+                                   slope, damping, orientation_weight)
+    return _link_yield_kernel(jacobian, world_jacobian, mask, centres,
+                              np.asarray(spheres, dtype=np.int64),
+                              np.ascontiguousarray(points, dtype=float),
+                              np.ascontiguousarray(eta, dtype=float),
+                              np.asarray(theta, dtype=float), *weight_arrays(weights),
+                              speed, reach, slope, damping, orientation_weight)
+
+
+def _gradients(world_jacobian: np.ndarray, mask: np.ndarray, centres: np.ndarray,
+               spheres: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """grad eta_i = mask_i * ([n_i, c_i x n_i] . J_world), n_i = unit(c_i - o_i) (a x n)."""
+    c = centres[spheres]
+    diff = c - points
+    n = diff / np.maximum(np.linalg.norm(diff, axis=1), 1e-9)[:, None]
+    g = np.hstack([n, np.cross(c, n)])
+    return mask[spheres] * (g @ world_jacobian)
+
+
+@compiled
+def _link_yield_kernel(jacobian, world_jacobian, mask, centres, spheres, points, eta, theta,
+                       lower, upper, span2, weight_max, floor, free, speed, reach, slope,
+                       damping, orientation_weight):  # pragma: no cover - compiled
+    """(Y3) as link_yield_velocity computes it, the gradients and W formed here."""
+    n = jacobian.shape[1]
+    a = spheres.shape[0]
+    if a == 0:
+        return np.zeros(3), np.zeros(n)
+    w_inv_sqrt = weights_inv_sqrt_kernel(theta, lower, upper, span2, weight_max, floor, free)
+    w_inv = w_inv_sqrt * w_inv_sqrt
+    k = a + 3
+    rows = np.zeros((k, n))
+    rhs = np.zeros(k)
+    g = np.empty(6)
+    for i in range(a):
+        s = spheres[i]
+        c = centres[s]
+        d = c - points[i]
+        norm = max(np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), 1e-9)
+        nx, ny, nz = d[0] / norm, d[1] / norm, d[2] / norm
+        g[0], g[1], g[2] = nx, ny, nz
+        g[3] = c[1] * nz - c[2] * ny
+        g[4] = c[2] * nx - c[0] * nz
+        g[5] = c[0] * ny - c[1] * nx
+        for j in range(n):
+            acc = 0.0
+            for r in range(6):
+                acc += g[r] * world_jacobian[r, j]
+            rows[i, j] = mask[s, j] * acc
+        x = min((max(eta[i], 0.0) * (2.0 / reach) - 1.0) * slope, 50.0)
+        rhs[i] = speed / (1.0 + np.exp(x))
+    for r in range(3):
+        for j in range(n):
+            rows[a + r, j] = orientation_weight * jacobian[3 + r, j]
+    aw = rows * w_inv
+    gram = np.dot(aw, rows.T)
+    for i in range(k):
+        gram[i, i] += damping * damping
+    u = np.dot(aw.T, np.linalg.solve(gram, rhs))
+    return np.dot(jacobian[:3], u), u
