@@ -26,6 +26,14 @@ cell, so classifying it instead of the cell's points moves the
 decision boundary by at most one cell diagonal (sqrt(3) s, 3.5 cm at s = 2 cm) where a body
 surface and an obstacle share a cell: keep ``padding`` and ``voxel_size`` of that order.
 With ``voxel_size = 0`` every point is classified on its own.
+
+Where numba is available, :meth:`BodyFilter.apply` runs the same steps as compiled passes
+over the cloud as it lies in its message (:mod:`.perception_kernels`: box and grouping in
+one kernel, the same cells and representatives as :mod:`.voxel_grid`; the body and
+influence tests in another, each squared distance from coordinate differences), without
+the intermediate arrays; the reference, :meth:`BodyFilter.apply_reference`, runs with
+``DIA10_NO_KERNELS=1`` or without numba. The two keep the same points unless one lies
+within float32 rounding (~1e-6 m) of the body or influence boundary.
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ import cv2
 import numpy as np
 import pinocchio as pin
 
+from . import perception_kernels as kernels
 from .body import sphere_layout
 from .kinematics import KinematicState, RobotModel
 from .voxel_grid import VoxelGrid
@@ -241,6 +250,12 @@ class BodyFilter:
         # the forward kinematics of geometry(), on a work area of this filter's own
         self._model = robot.model
         self._data = robot.model.createData()
+        self.kernel = kernels.KERNELS
+        if self.kernel:
+            # the kernels' own table (the grid's, for the reference, stays untouched)
+            self._table = np.full(1 << 21, -1, dtype=np.int32)
+            self._work = kernels.work_areas(0)  # grown to the largest cloud
+            kernels.warm_up()  # compiled now (or loaded from the cache), not on a cloud
 
     def _placements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rotations (njoints x 3 x 3) and origins (njoints x 3) of every joint frame in the
@@ -272,7 +287,53 @@ class BodyFilter:
         return BodyGeometry('capsules', a, b, self._capsule_radii)
 
     def apply(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
-        """Filter a cloud (k x 3, base frame) against the body at its stamp."""
+        """Filter a cloud (k x 3, base frame, finite) against the body at its stamp."""
+        if self.kernel:
+            return self._apply_kernel(points, geometry)
+        return self.apply_reference(points, geometry)
+
+    def _apply_kernel(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
+        """:meth:`apply` by the compiled kernels (perception_kernels)."""
+        pts = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
+        if not pts.dtype.isnative or not pts.flags.aligned:
+            pts = pts.astype(np.float32)
+        n = pts.shape[0]
+        if n == 0:
+            return FilterResult(pts, np.zeros(0), FilterCounts(0, 0, 0, 0, 0, 0))
+        lo, hi = geometry.bounds(self.influence_range)
+        size = self.grid.size if self.grid is not None else 0.0
+        if self._work[2].size < 3 * n:
+            self._work = kernels.work_areas(n)
+        rep, counts, inside = kernels.crop_and_group(
+            pts, lo.astype(np.float32), hi.astype(np.float32), size, self._table, *self._work)
+        lo, hi = geometry.bounds()
+        centre = 0.5 * (lo + hi)
+        cls = np.empty(rep.size, dtype=np.int8)
+        eta = np.empty(rep.size, dtype=np.float32)
+        radii = geometry.radii.astype(np.float32)
+        a = (geometry.a - centre).astype(np.float32)
+        if geometry.method == 'spheres':
+            kernels.classify_spheres(pts, rep, rep.size, centre.astype(np.float32), a, radii,
+                                     self.influence_range, cls, eta)
+        else:
+            ab = (geometry.b - geometry.a).astype(np.float32)
+            kernels.classify_capsules(pts, rep, rep.size, centre.astype(np.float32), a, ab,
+                                      radii, self.influence_range, cls, eta)
+        keep = (cls == kernels.NEAR).nonzero()[0]
+        eta = eta[keep].astype(np.float64)
+        capped = 0
+        if keep.size > self.max_points:  # keep the points nearest to the robot
+            order = np.argpartition(eta, self.max_points - 1)
+            capped = int(counts[keep[order[self.max_points:]]].sum())
+            keep, eta = keep[order[:self.max_points]], eta[order[:self.max_points]]
+        body = int(counts[cls == kernels.BODY].sum())
+        far = n - inside + int(counts[cls == kernels.FAR].sum())
+        counts_out = FilterCounts(points_in=n, body=body, out_of_range=far, capped=capped,
+                                  kept=int(counts[keep].sum()), points_out=int(keep.size))
+        return FilterResult(pts[rep[keep]], eta, counts_out)
+
+    def apply_reference(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
+        """:meth:`apply` in numpy and OpenCV (the reference of the compiled kernels)."""
         pts = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
         n = pts.shape[0]
         if n == 0:

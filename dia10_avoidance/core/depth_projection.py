@@ -15,6 +15,9 @@ Both steps are linear in z_p, so for every pixel the base-frame ray
 float32 (the rays are stored per raw depth unit, so a 16UC1 frame needs no metre
 conversion of its own, and interleaved x y z, so the valid pixels' rays are one row
 selection; the products run in OpenCV, whose per-element loops beat numpy's on 3-wide rows).
+Where numba is available the frame is instead one compiled pass
+(:func:`.perception_kernels.project_depth`: window test and the same float32 products,
+written straight into the output buffer); the two give the same points bit for bit.
 
 Depth encodings (REP-118): ``16UC1`` is millimetres with 0 = no reading; ``32FC1`` is
 metres with NaN = no reading. Either way a pixel outside the range gate
@@ -29,6 +32,8 @@ import sys
 
 import cv2
 import numpy as np
+
+from . import perception_kernels as kernels
 
 # encoding -> (pixel type, metres per unit)
 ENCODINGS = {'16UC1': (np.dtype('uint16'), 0.001), '32FC1': (np.dtype('float32'), 1.0)}
@@ -200,6 +205,9 @@ class DepthProjector:
         lo_mm[empty], hi_mm[empty] = 1, 0
         self.window_mm = (lo_mm.astype(np.uint16), hi_mm.astype(np.uint16))
         self.active_pixels = int((~empty).sum())
+        self.kernel = kernels.KERNELS
+        if self.kernel:
+            kernels.warm_up()  # compiled now (or loaded from the cache), not on a frame
 
     def matches(self, camera: CameraModel) -> bool:
         return camera == self.camera
@@ -249,13 +257,57 @@ class DepthProjector:
             rows = self._rows[dtype] = rows.view(_ROW).reshape(-1)
         return rows
 
-    def project(self, depth: np.ndarray) -> np.ndarray:
+    def output_buffer(self) -> np.ndarray:
+        """A float32 buffer that :meth:`project` can write any frame's points into."""
+        return np.empty(3 * self.pixel_count(), dtype=np.float32)
+
+    def project(self, depth: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Points (k x 3, float32, base frame) of the valid pixels of one depth frame.
 
         ``depth`` is the (height x width) array of :func:`depth_image`: uint16 millimetres
         (16UC1) or float32 metres (32FC1). Eq. (23)-(24): p_r = z_p ray + p_rd, with z_p in
-        raw units and the ray per raw unit.
+        raw units and the ray per raw unit. ``out`` (optional, from :meth:`output_buffer`):
+        where the compiled kernel writes the points, which are then a view of it, valid
+        until it is written again (the reference path allocates its own).
         """
+        if self.kernel:
+            return self._project_kernel(depth, out)
+        return self.project_reference(depth)
+
+    def _project_kernel(self, depth: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+        """:meth:`project` in one compiled pass (perception_kernels.project_depth)."""
+        cam = self.camera
+        if depth.shape != (cam.height, cam.width):
+            raise DepthError('size', f'image is {depth.shape[1]} x {depth.shape[0]}, camera '
+                             f'model {cam.width} x {cam.height}')
+        if depth.dtype == np.uint16:
+            lo, hi = self.window_mm
+        elif depth.dtype == np.float32:
+            lo, hi = self.window_m
+        else:
+            raise DepthError('encoding', f'depth array of type {depth.dtype}')
+        item = depth.dtype.itemsize
+        if depth.strides[1] != item or depth.strides[0] % item or depth.strides[0] < 0 \
+                or not depth.dtype.isnative:
+            depth = np.ascontiguousarray(depth, dtype=depth.dtype.newbyteorder('='))
+        pitch = depth.strides[0] // item
+        # the rows as one flat array (padded rows: step / item values a row, no copy)
+        flat = np.lib.stride_tricks.as_strided(
+            depth, shape=((cam.height - 1) * pitch + cam.width,), strides=(item,),
+            writeable=False)
+        if out is None:
+            out = self.output_buffer()
+        elif out.dtype != np.float32 or out.size < 3 * self.pixel_count() or \
+                not out.flags.c_contiguous:
+            raise ValueError(f'out must be a contiguous float32 buffer of at least '
+                             f'{3 * self.pixel_count()} values')
+        rays = self._ray_rows(depth.dtype).view(np.float32).reshape(-1)
+        count = kernels.project_depth(flat, pitch, cam.width, cam.height, self.decimation, lo,
+                                      hi, rays, self.origin, out.reshape(-1))
+        return out.reshape(-1)[:3 * count].reshape(count, 3)
+
+    def project_reference(self, depth: np.ndarray) -> np.ndarray:
+        """:meth:`project` in numpy and OpenCV (the reference of the compiled kernel)."""
         mask, flat = self.valid_mask(depth)
         valid = int(np.count_nonzero(mask))
         if valid == 0:

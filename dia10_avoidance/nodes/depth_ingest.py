@@ -69,6 +69,7 @@ class DepthIngest(Node):
         self.info_size: tuple[int, int] | None = None
         self._info_k = np.zeros(9)
         self.projector: DepthProjector | None = None
+        self._points: np.ndarray | None = None  # the projector's output buffer
         self.pub = self.create_publisher(PointCloud2, cfg.cloud_topic, QoSProfile(depth=5))
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(CameraInfo, cfg.camera_info_topic, self._on_info,
@@ -123,18 +124,21 @@ class DepthIngest(Node):
                 self.projector = DepthProjector(
                     camera, self.extrinsics, self.cfg.min_range, self.cfg.max_range,
                     self.workspace, self.cfg.decimation)
+                self._points = self.projector.output_buffer()
                 self.get_logger().info(
                     f'camera model {camera.width} x {camera.height}, fx {camera.fx:g} '
                     f'fy {camera.fy:g} cx {camera.cx:g} cy {camera.cy:g}: '
                     f'{self.projector.active_pixels} of {self.projector.pixel_count()} '
                     'pixels can hold a point in the workspace')
-            points = self.projector.project(depth)
+            # written by the compiled kernel into one buffer, reused frame after frame
+            points = self.projector.project(depth, self._points)
         except DepthError as exc:
             self.counters.drop(exc.reason, str(exc))
             self.get_logger().error(f'dropped a depth image ({exc.reason}): {exc}',
                                     throttle_duration_sec=1.0)
             return
-        # published at once: the message reads the points' buffer (no copy of its own)
+        # published at once, before the buffer is written again: the message reads the
+        # points' buffer (no copy of its own)
         self.pub.publish(xyz_to_cloud(points, self.frame_id, msg.header.stamp, copy=False))
         ms = (time.perf_counter() - t0) * 1e3
         self.counters.published(ms, age_ms, points=points.shape[0],

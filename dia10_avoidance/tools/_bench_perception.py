@@ -91,10 +91,11 @@ class Pipeline:
         self.filter = BodyFilter(robot, method, profile.robot.sphere_spacing, cf.padding,
                                  cf.influence_range, cf.voxel_size, cf.max_points)
         self.width, self.height = camera.model.width, camera.model.height
+        self.out = self.projector.output_buffer()  # as depth_ingest: one output buffer
 
     def __call__(self, buffer: bytes, q: np.ndarray):
         depth = depth_image(buffer, '16UC1', self.width, self.height, 2 * self.width)
-        points = self.projector.project(depth)
+        points = self.projector.project(depth, self.out)
         return points, self.filter.apply(points, self.filter.geometry(q))
 
 

@@ -1,0 +1,318 @@
+"""Compiled kernels of the perception path: depth projection and the body filter's crop.
+
+Each kernel is one pass (numba, :mod:`.compiled`, ``nogil=True``: perception is outside the
+control loop, so the executor thread releases the interpreter lock while it runs) over
+data the numpy references (:class:`.depth_projection.DepthProjector`,
+:class:`.body_filter.BodyFilter`) process in several whole-array steps. They compute the
+same, and the references run instead when numba is missing or ``DIA10_NO_KERNELS=1``
+(``KERNELS`` is False). The callers compile them at construction (:func:`warm_up`), so no
+frame pays the compilation; ``cache=True`` loads them from __pycache__ after the first
+process.
+
+- :func:`project_depth`: eq. (23)-(24), p_r = z_p ray + p_rd for the pixels inside their
+  depth window, written in pixel order into a caller's float32 buffer (the message data).
+  The same float32 products and sums as the reference (no fused multiply-add): the same
+  points bit for bit.
+- :func:`crop_and_group`: the influence box, then the voxel grid's grouping
+  (:mod:`.voxel_grid`: the same cell keys, runs, table and representatives) on a cloud
+  read in place.
+- :func:`classify_spheres`, :func:`classify_capsules`: section V-B Step 6 and the range of
+  influence for the representatives: eta' = min_k(|p - c_k| - r_k) (spheres) or the
+  distance to the segment minus r_k (capsules), float32 in coordinates centred on the
+  body, each squared distance from the coordinate differences (not expanded as the
+  reference's matrix product is: the two agree to float32 rounding, ~1e-6 m).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .compiled import AVAILABLE as KERNELS
+from .compiled import compiled
+
+__all__ = ['KERNELS', 'classify_capsules', 'classify_spheres', 'crop_and_group',
+           'project_depth', 'warm_up', 'work_areas']
+
+# classes of classify_*
+BODY, NEAR, FAR = 0, 1, 2
+
+
+@compiled(nogil=True)
+def project_depth(depth, pitch, width, height, decimation, lo, hi, rays, origin,
+                  out):  # pragma: no cover - compiled
+    """Eq. (23)-(24) for one frame; returns the number of points written to ``out``.
+
+    ``depth``: the raw depths, flat, row v starting at v * ``pitch`` (uint16 millimetres or
+    float32 metres, native order); ``lo``/``hi``: the depth window of every pixel of the
+    decimated grid (same type; NaN and inf fail both compares, 0 mm is below every lo);
+    ``rays``: 3 float32 per decimated pixel, per raw depth unit; ``origin``: p_rd (float32);
+    ``out``: float32, at least 3 values per decimated pixel. Point k is
+    out[3k:3k + 3] = z ray + p_rd, in float32 as the reference (OpenCV) computes it.
+    """
+    ox = origin[0]
+    oy = origin[1]
+    oz = origin[2]
+    n = 0
+    w = (width + decimation - 1) // decimation
+    for v in range((height + decimation - 1) // decimation):
+        # one row of each array (indices from the loop counters: no wrap-around checks)
+        row = depth[v * decimation * pitch:]
+        low = lo[v * w:(v + 1) * w]
+        high = hi[v * w:(v + 1) * w]
+        ray = rays[3 * v * w:3 * (v + 1) * w]
+        for u in range(w):
+            z = row[u] if decimation == 1 else row[u * decimation]
+            if z >= low[u] and z <= high[u]:
+                zf = np.float32(z)
+                k = 3 * n
+                out[k] = ray[3 * u] * zf + ox
+                out[k + 1] = ray[3 * u + 1] * zf + oy
+                out[k + 2] = ray[3 * u + 2] * zf + oz
+                n += 1
+    return n
+
+
+@compiled(nogil=True)
+def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover - compiled
+    """Influence box and voxel grouping of a (n, 3) float32 cloud (finite values).
+
+    ``lo``/``hi`` (float32, 3): the box, lo <= p <= hi per axis kept. ``size``: the voxel
+    (m, float64); 0 makes every point in the box its own representative. ``table``: the
+    voxel grid's int32 table (all -1; left so). ``wi``, ``wl``, ``wf``: work areas (int32,
+    int64, float32) of at least 2 n + 2, 6 n + 2 and 3 n values, kept by the caller so that
+    no frame allocates (and faults in) megabytes. Returns the index (into ``points``) of
+    each representative in the reference's order, its cell's point count (int64 views of
+    ``wl``) and the number of points in the box.
+
+    As :meth:`.voxel_grid.VoxelGrid.downsample` of the points in the box: keys over the box
+    of those points, runs of equal keys, the last run of a cell represents it (its first
+    point); keys hashed into the table when that box has more cells than the table, and
+    runs whose slot another cell won grouped by their key (the first such run represents
+    its cell).
+    """
+    n = points.shape[0]
+    flat = points.reshape(-1)
+    inbox = wi[:n]
+    px = wf[:n]
+    py = wf[n:2 * n]
+    pz = wf[2 * n:3 * n]
+    m = 0
+    lo0, lo1, lo2 = lo[0], lo[1], lo[2]
+    hi0, hi1, hi2 = hi[0], hi[1], hi[2]
+    for i in range(n):  # the points in the box, compacted
+        x = flat[3 * i]
+        y = flat[3 * i + 1]
+        z = flat[3 * i + 2]
+        if (x >= lo0) & (x <= hi0) & (y >= lo1) & (y <= hi1) & (z >= lo2) & (z <= hi2):
+            inbox[m] = i
+            px[m] = x
+            py[m] = y
+            pz[m] = z
+            m += 1
+    rep = wl[:n]
+    counts = wl[n:2 * n]
+    if m == 0 or size <= 0.0:
+        for k in range(m):
+            rep[k] = inbox[k]
+            counts[k] = 1
+        return rep[:m], counts[:m], m
+    mn0 = mx0 = px[0]
+    mn1 = mx1 = py[0]
+    mn2 = mx2 = pz[0]
+    for k in range(1, m):
+        mn0 = min(mn0, px[k])
+        mx0 = max(mx0, px[k])
+        mn1 = min(mn1, py[k])
+        mx1 = max(mx1, py[k])
+        mn2 = min(mn2, pz[k])
+        mx2 = max(mx2, pz[k])
+    # VoxelGrid.keys: a grid-aligned corner (float64, then float32), (p - base) / size in
+    # float32, truncated; (p - base) / size grows with p, so the largest index is the
+    # largest coordinate's
+    b0 = np.float32(np.floor(np.float64(mn0) / size) * size)
+    b1 = np.float32(np.floor(np.float64(mn1) / size) * size)
+    b2 = np.float32(np.floor(np.float64(mn2) / size) * size)
+    inv = np.float32(1.0 / size)
+    d0 = np.int64(np.int32((mx0 - b0) * inv)) + 1
+    d1 = np.int64(np.int32((mx1 - b1) * inv)) + 1
+    d2 = np.int64(np.int32((mx2 - b2) * inv)) + 1
+    cells = d0 * d1 * d2
+    cell = wl[2 * n:3 * n]
+    for k in range(m):
+        a = np.int64(np.int32((px[k] - b0) * inv))
+        b = np.int64(np.int32((py[k] - b1) * inv))
+        c = np.int64(np.int32((pz[k] - b2) * inv))
+        cell[k] = (c * d1 + b) * d0 + a
+    # runs of equal keys: their first point (in the box order) and key (branch-free)
+    starts = wi[n:2 * n + 2]
+    keys = wl[3 * n:4 * n + 1]
+    runs = 0
+    last = np.int64(-1)
+    for k in range(m):
+        key = cell[k]
+        starts[runs] = k
+        keys[runs] = key
+        runs += key != last
+        last = key
+    starts[runs] = m
+    mask = table.shape[0] - 1
+    hashed = cells > mask + 1
+    slots = cell  # no longer needed as cells: the runs' table slots
+    for r in range(runs):  # last writer wins
+        s = keys[r] & mask if hashed else keys[r]
+        slots[r] = s
+        table[s] = r
+    owner = wl[4 * n + 1:5 * n + 1]
+    clashes = 0
+    for r in range(runs):
+        w = table[slots[r]]
+        owner[r] = w
+        if keys[w] != keys[r]:
+            clashes += 1
+    if clashes:  # grouped by key, the first run of each key owns its cell
+        clash = np.empty(clashes, dtype=np.int64)
+        j = 0
+        for r in range(runs):
+            if keys[owner[r]] != keys[r]:
+                clash[j] = r
+                j += 1
+        order = np.argsort(keys[clash], kind='mergesort')  # stable: run order in a key
+        first = clash[order[0]]
+        for j in range(clashes):
+            r = clash[order[j]]
+            if keys[r] != keys[first]:
+                first = r
+            owner[r] = first
+    total = wl[5 * n + 1:6 * n + 1]
+    total[:runs] = 0
+    for r in range(runs):
+        total[owner[r]] += starts[r + 1] - starts[r]
+    reps = 0
+    for r in range(runs):
+        if owner[r] == r:
+            rep[reps] = inbox[starts[r]]
+            counts[reps] = total[r]
+            reps += 1
+            table[slots[r]] = -1
+    return rep[:reps], counts[:reps], m
+
+
+@compiled(nogil=True)
+def classify_spheres(points, rep, count, centre, c, r, influence, cls,
+                     eta):  # pragma: no cover - compiled
+    """Step 6 and the range of influence for points[rep[:count]], spheres (c_k, r_k).
+
+    ``centre`` (float32, 3) is subtracted from points and ``c`` (k x 3 float32, already
+    centred) first. Writes BODY (eta' <= 0), NEAR (0 < eta' <= influence) or FAR to
+    ``cls`` and eta' (float32, for NEAR) to ``eta``.
+    """
+    ks = r.shape[0]
+    r2 = np.empty(ks, dtype=np.float32)
+    reach2 = np.empty(ks, dtype=np.float32)
+    cx = np.empty(ks, dtype=np.float32)
+    cy = np.empty(ks, dtype=np.float32)
+    cz = np.empty(ks, dtype=np.float32)
+    infl = np.float32(influence)
+    for k in range(ks):
+        r2[k] = r[k] * r[k]
+        reach2[k] = (r[k] + infl) * (r[k] + infl)
+        cx[k] = c[k, 0]
+        cy[k] = c[k, 1]
+        cz[k] = c[k, 2]
+    d2 = np.empty(ks, dtype=np.float32)
+    flat = points.reshape(-1)
+    for j in range(count):
+        i = rep[j]
+        x = flat[3 * i] - centre[0]
+        y = flat[3 * i + 1] - centre[1]
+        z = flat[3 * i + 2] - centre[2]
+        body = False
+        reach = False
+        for k in range(ks):  # no early exit: vectorised over the spheres
+            dx = x - cx[k]
+            dy = y - cy[k]
+            dz = z - cz[k]
+            q = dx * dx + dy * dy + dz * dz
+            d2[k] = q
+            body |= q <= r2[k]
+            reach |= q <= reach2[k]
+        if body:
+            cls[j] = BODY
+            continue
+        if not reach:
+            cls[j] = FAR
+            continue
+        e = np.float32(np.inf)
+        for k in range(ks):
+            e = min(e, np.sqrt(d2[k]) - r[k])
+        eta[j] = e
+        cls[j] = BODY if e <= 0.0 else (NEAR if e <= infl else FAR)
+
+
+@compiled(nogil=True)
+def classify_capsules(points, rep, count, centre, a, ab, r, influence, cls,
+                      eta):  # pragma: no cover - compiled
+    """:func:`classify_spheres` for segments a_k + t ab_k (t in [0, 1]) of radius r_k
+    (``a`` centred, ``ab`` = b - a; a zero ``ab`` is a sphere)."""
+    ks = r.shape[0]
+    inv = np.empty(ks, dtype=np.float32)
+    for k in range(ks):
+        l2 = ab[k, 0] * ab[k, 0] + ab[k, 1] * ab[k, 1] + ab[k, 2] * ab[k, 2]
+        inv[k] = np.float32(1.0) / l2 if l2 > 0.0 else np.float32(0.0)
+    infl = np.float32(influence)
+    for j in range(count):
+        i = rep[j]
+        x = points[i, 0] - centre[0]
+        y = points[i, 1] - centre[1]
+        z = points[i, 2] - centre[2]
+        e = np.float32(np.inf)
+        for k in range(ks):
+            px = x - a[k, 0]
+            py = y - a[k, 1]
+            pz = z - a[k, 2]
+            t = (px * ab[k, 0] + py * ab[k, 1] + pz * ab[k, 2]) * inv[k]
+            t = min(max(t, np.float32(0.0)), np.float32(1.0))
+            dx = px - t * ab[k, 0]
+            dy = py - t * ab[k, 1]
+            dz = pz - t * ab[k, 2]
+            e = min(e, np.sqrt(dx * dx + dy * dy + dz * dz) - r[k])
+            if e <= 0.0:
+                break
+        eta[j] = e
+        cls[j] = BODY if e <= 0.0 else (NEAR if e <= infl else FAR)
+
+
+def work_areas(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Work areas of :func:`crop_and_group` for clouds of up to ``n`` points."""
+    return (np.empty(2 * n + 2, dtype=np.int32), np.empty(6 * n + 2, dtype=np.int64),
+            np.empty(3 * n, dtype=np.float32))
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel for the argument types of the nodes:
+    both depth encodings, writable and read-only clouds (a cloud read in place from its
+    message is read-only). Nothing when ``KERNELS`` is False."""
+    if not KERNELS:
+        return
+    ray = np.ones(3 * 4, dtype=np.float32)
+    origin = np.zeros(3, dtype=np.float32)
+    out = np.empty(3 * 4, dtype=np.float32)
+    for dtype in (np.uint16, np.float32):
+        window = np.ones(4, dtype=dtype)
+        depth = np.ones(4, dtype=dtype)
+        depth.flags.writeable = False  # as DepthProjector passes the frames
+        project_depth(depth, 2, 2, 2, 1, window, window, ray, origin, out)
+    table = np.full(16, -1, dtype=np.int32)
+    box = np.array([-1.0, -1.0, -1.0], dtype=np.float32), np.ones(3, dtype=np.float32)
+    centre = np.zeros(3, dtype=np.float32)
+    seg = np.zeros((1, 3), dtype=np.float32)
+    radius = np.full(1, 0.1, dtype=np.float32)
+    for writeable in (True, False):
+        pts = np.zeros((2, 3), dtype=np.float32)
+        pts.flags.writeable = writeable
+        for size in (0.5, 0.0):
+            rep, _, _ = crop_and_group(pts, box[0], box[1], size, table, *work_areas(2))
+        cls = np.empty(2, dtype=np.int8)
+        eta = np.empty(2, dtype=np.float32)
+        classify_spheres(pts, rep, 1, centre, seg, radius, 0.5, cls, eta)
+        classify_capsules(pts, rep, 1, centre, seg, seg, radius, 0.5, cls, eta)
