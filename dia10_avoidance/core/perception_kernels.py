@@ -91,7 +91,6 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
     its cell).
     """
     n = points.shape[0]
-    flat = points.reshape(-1)
     inbox = wi[:n]
     px = wf[:n]
     py = wf[n:2 * n]
@@ -99,16 +98,24 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
     m = 0
     lo0, lo1, lo2 = lo[0], lo[1], lo[2]
     hi0, hi1, hi2 = hi[0], hi[1], hi[2]
-    for i in range(n):  # the points in the box, compacted
-        x = flat[3 * i]
-        y = flat[3 * i + 1]
-        z = flat[3 * i + 2]
-        if (x >= lo0) & (x <= hi0) & (y >= lo1) & (y <= hi1) & (z >= lo2) & (z <= hi2):
+    mn0 = mn1 = mn2 = np.float32(np.inf)
+    mx0 = mx1 = mx2 = np.float32(-np.inf)
+    for i in range(n):  # the points in the box, compacted, and their bounds
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        if x >= lo0 and x <= hi0 and y >= lo1 and y <= hi1 and z >= lo2 and z <= hi2:
             inbox[m] = i
             px[m] = x
             py[m] = y
             pz[m] = z
             m += 1
+            mn0 = min(mn0, x)
+            mx0 = max(mx0, x)
+            mn1 = min(mn1, y)
+            mx1 = max(mx1, y)
+            mn2 = min(mn2, z)
+            mx2 = max(mx2, z)
     rep = wl[:n]
     counts = wl[n:2 * n]
     if m == 0 or size <= 0.0:
@@ -116,16 +123,6 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
             rep[k] = inbox[k]
             counts[k] = 1
         return rep[:m], counts[:m], m
-    mn0 = mx0 = px[0]
-    mn1 = mx1 = py[0]
-    mn2 = mx2 = pz[0]
-    for k in range(1, m):
-        mn0 = min(mn0, px[k])
-        mx0 = max(mx0, px[k])
-        mn1 = min(mn1, py[k])
-        mx1 = max(mx1, py[k])
-        mn2 = min(mn2, pz[k])
-        mx2 = max(mx2, pz[k])
     # VoxelGrid.keys: a grid-aligned corner (float64, then float32), (p - base) / size in
     # float32, truncated; (p - base) / size grows with p, so the largest index is the
     # largest coordinate's
@@ -137,19 +134,17 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
     d1 = np.int64(np.int32((mx1 - b1) * inv)) + 1
     d2 = np.int64(np.int32((mx2 - b2) * inv)) + 1
     cells = d0 * d1 * d2
+    # the cell keys, and their runs: first point (in the box order) and key (branch-free)
     cell = wl[2 * n:3 * n]
-    for k in range(m):
-        a = np.int64(np.int32((px[k] - b0) * inv))
-        b = np.int64(np.int32((py[k] - b1) * inv))
-        c = np.int64(np.int32((pz[k] - b2) * inv))
-        cell[k] = (c * d1 + b) * d0 + a
-    # runs of equal keys: their first point (in the box order) and key (branch-free)
     starts = wi[n:2 * n + 2]
     keys = wl[3 * n:4 * n + 1]
     runs = 0
     last = np.int64(-1)
     for k in range(m):
-        key = cell[k]
+        a = np.int64(np.int32((px[k] - b0) * inv))
+        b = np.int64(np.int32((py[k] - b1) * inv))
+        c = np.int64(np.int32((pz[k] - b2) * inv))
+        key = (c * d1 + b) * d0 + a
         starts[runs] = k
         keys[runs] = key
         runs += key != last
