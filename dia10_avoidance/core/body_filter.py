@@ -255,7 +255,7 @@ class BodyFilter:
             # the kernels' own table (the grid's, for the reference, stays untouched)
             self._table = np.full(1 << 21, -1, dtype=np.int32)
             self._work = kernels.work_areas(0)  # grown to the largest cloud
-            kernels.warm_up()  # compiled now (or loaded from the cache), not on a cloud
+            kernels.warm_up_filter()  # compiled now (or loaded from the cache), not on a cloud
 
     def _placements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rotations (njoints x 3 x 3) and origins (njoints x 3) of every joint frame in the
@@ -308,17 +308,18 @@ class BodyFilter:
             pts, lo.astype(np.float32), hi.astype(np.float32), size, self._table, *self._work)
         lo, hi = geometry.bounds()
         centre = 0.5 * (lo + hi)
+        reps = pts[rep]  # the cells' representatives (a few thousand points)
         cls = np.empty(rep.size, dtype=np.int8)
         eta = np.empty(rep.size, dtype=np.float32)
         radii = geometry.radii.astype(np.float32)
         a = (geometry.a - centre).astype(np.float32)
         if geometry.method == 'spheres':
-            kernels.classify_spheres(pts, rep, rep.size, centre.astype(np.float32), a, radii,
+            kernels.classify_spheres(reps, centre.astype(np.float32), a, radii,
                                      self.influence_range, cls, eta)
         else:
             ab = (geometry.b - geometry.a).astype(np.float32)
-            kernels.classify_capsules(pts, rep, rep.size, centre.astype(np.float32), a, ab,
-                                      radii, self.influence_range, cls, eta)
+            kernels.classify_capsules(reps, centre.astype(np.float32), a, ab, radii,
+                                      self.influence_range, cls, eta)
         keep = (cls == kernels.NEAR).nonzero()[0]
         eta = eta[keep].astype(np.float64)
         capped = 0
@@ -330,7 +331,7 @@ class BodyFilter:
         far = n - inside + int(counts[cls == kernels.FAR].sum())
         counts_out = FilterCounts(points_in=n, body=body, out_of_range=far, capped=capped,
                                   kept=int(counts[keep].sum()), points_out=int(keep.size))
-        return FilterResult(pts[rep[keep]], eta, counts_out)
+        return FilterResult(reps[keep], eta, counts_out)
 
     def apply_reference(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
         """:meth:`apply` in numpy and OpenCV (the reference of the compiled kernels)."""

@@ -207,7 +207,7 @@ class DepthProjector:
         self.active_pixels = int((~empty).sum())
         self.kernel = kernels.KERNELS
         if self.kernel:
-            kernels.warm_up()  # compiled now (or loaded from the cache), not on a frame
+            kernels.warm_up_projection()  # compiled now (or loaded from the cache)
 
     def matches(self, camera: CameraModel) -> bool:
         return camera == self.camera

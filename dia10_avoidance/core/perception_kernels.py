@@ -5,9 +5,10 @@ control loop, so the executor thread releases the interpreter lock while it runs
 data the numpy references (:class:`.depth_projection.DepthProjector`,
 :class:`.body_filter.BodyFilter`) process in several whole-array steps. They compute the
 same, and the references run instead when numba is missing or ``DIA10_NO_KERNELS=1``
-(``KERNELS`` is False). The callers compile them at construction (:func:`warm_up`), so no
-frame pays the compilation; ``cache=True`` loads them from __pycache__ after the first
-process.
+(``KERNELS`` is False). The callers compile them at construction (:func:`warm_up`,
+:func:`warm_up_projection`, :func:`warm_up_filter`), so no frame pays the compilation;
+``cache=True`` loads them from __pycache__ after the first process (compiling takes
+several seconds, loading well under one).
 
 - :func:`project_depth`: eq. (23)-(24), p_r = z_p ray + p_rd for the pixels inside their
   depth window, written in pixel order into a caller's float32 buffer (the message data).
@@ -31,7 +32,7 @@ from .compiled import AVAILABLE as KERNELS
 from .compiled import compiled
 
 __all__ = ['KERNELS', 'classify_capsules', 'classify_spheres', 'crop_and_group',
-           'project_depth', 'warm_up', 'work_areas']
+           'project_depth', 'warm_up', 'warm_up_filter', 'warm_up_projection', 'work_areas']
 
 # classes of classify_*
 BODY, NEAR, FAR = 0, 1, 2
@@ -193,11 +194,11 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
 
 
 @compiled(nogil=True)
-def classify_spheres(points, rep, count, centre, c, r, influence, cls,
-                     eta):  # pragma: no cover - compiled
-    """Step 6 and the range of influence for points[rep[:count]], spheres (c_k, r_k).
+def classify_spheres(points, centre, c, r, influence, cls, eta):  # pragma: no cover - compiled
+    """Step 6 and the range of influence for ``points`` (m x 3 float32, the cells'
+    representatives), spheres (c_k, r_k).
 
-    ``centre`` (float32, 3) is subtracted from points and ``c`` (k x 3 float32, already
+    ``centre`` (float32, 3) is subtracted from the points and ``c`` (k x 3 float32, already
     centred) first. Writes BODY (eta' <= 0), NEAR (0 < eta' <= influence) or FAR to
     ``cls`` and eta' (float32, for NEAR) to ``eta``.
     """
@@ -215,12 +216,10 @@ def classify_spheres(points, rep, count, centre, c, r, influence, cls,
         cy[k] = c[k, 1]
         cz[k] = c[k, 2]
     d2 = np.empty(ks, dtype=np.float32)
-    flat = points.reshape(-1)
-    for j in range(count):
-        i = rep[j]
-        x = flat[3 * i] - centre[0]
-        y = flat[3 * i + 1] - centre[1]
-        z = flat[3 * i + 2] - centre[2]
+    for j in range(points.shape[0]):
+        x = points[j, 0] - centre[0]
+        y = points[j, 1] - centre[1]
+        z = points[j, 2] - centre[2]
         body = False
         reach = False
         for k in range(ks):  # no early exit: vectorised over the spheres
@@ -245,7 +244,7 @@ def classify_spheres(points, rep, count, centre, c, r, influence, cls,
 
 
 @compiled(nogil=True)
-def classify_capsules(points, rep, count, centre, a, ab, r, influence, cls,
+def classify_capsules(points, centre, a, ab, r, influence, cls,
                       eta):  # pragma: no cover - compiled
     """:func:`classify_spheres` for segments a_k + t ab_k (t in [0, 1]) of radius r_k
     (``a`` centred, ``ab`` = b - a; a zero ``ab`` is a sphere)."""
@@ -255,11 +254,10 @@ def classify_capsules(points, rep, count, centre, a, ab, r, influence, cls,
         l2 = ab[k, 0] * ab[k, 0] + ab[k, 1] * ab[k, 1] + ab[k, 2] * ab[k, 2]
         inv[k] = np.float32(1.0) / l2 if l2 > 0.0 else np.float32(0.0)
     infl = np.float32(influence)
-    for j in range(count):
-        i = rep[j]
-        x = points[i, 0] - centre[0]
-        y = points[i, 1] - centre[1]
-        z = points[i, 2] - centre[2]
+    for j in range(points.shape[0]):
+        x = points[j, 0] - centre[0]
+        y = points[j, 1] - centre[1]
+        z = points[j, 2] - centre[2]
         e = np.float32(np.inf)
         for k in range(ks):
             px = x - a[k, 0]
@@ -283,10 +281,9 @@ def work_areas(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.empty(3 * n, dtype=np.float32))
 
 
-def warm_up() -> None:
-    """Compile (or load from the cache) every kernel for the argument types of the nodes:
-    both depth encodings, writable and read-only clouds (a cloud read in place from its
-    message is read-only). Nothing when ``KERNELS`` is False."""
+def warm_up_projection() -> None:
+    """Compile (or load from the cache) :func:`project_depth` for both depth encodings, as
+    :class:`.depth_projection.DepthProjector` calls it. Nothing when ``KERNELS`` is False."""
     if not KERNELS:
         return
     ray = np.ones(3 * 4, dtype=np.float32)
@@ -297,6 +294,15 @@ def warm_up() -> None:
         depth = np.ones(4, dtype=dtype)
         depth.flags.writeable = False  # as DepthProjector passes the frames
         project_depth(depth, 2, 2, 2, 1, window, window, ray, origin, out)
+
+
+def warm_up_filter() -> None:
+    """Compile (or load from the cache) the body filter's kernels, :func:`crop_and_group`
+    for writable and read-only clouds (a cloud read in place from its message is
+    read-only). Nothing when ``KERNELS``
+    is False."""
+    if not KERNELS:
+        return
     table = np.full(16, -1, dtype=np.int32)
     box = np.array([-1.0, -1.0, -1.0], dtype=np.float32), np.ones(3, dtype=np.float32)
     centre = np.zeros(3, dtype=np.float32)
@@ -306,8 +312,15 @@ def warm_up() -> None:
         pts = np.zeros((2, 3), dtype=np.float32)
         pts.flags.writeable = writeable
         for size in (0.5, 0.0):
-            rep, _, _ = crop_and_group(pts, box[0], box[1], size, table, *work_areas(2))
-        cls = np.empty(2, dtype=np.int8)
-        eta = np.empty(2, dtype=np.float32)
-        classify_spheres(pts, rep, 1, centre, seg, radius, 0.5, cls, eta)
-        classify_capsules(pts, rep, 1, centre, seg, seg, radius, 0.5, cls, eta)
+            crop_and_group(pts, box[0], box[1], size, table, *work_areas(2))
+    pts = np.zeros((2, 3), dtype=np.float32)  # the representatives: a gathered copy
+    cls = np.empty(2, dtype=np.int8)
+    eta = np.empty(2, dtype=np.float32)
+    classify_spheres(pts, centre, seg, radius, 0.5, cls, eta)
+    classify_capsules(pts, centre, seg, seg, radius, 0.5, cls, eta)
+
+
+def warm_up() -> None:
+    """:func:`warm_up_projection` and :func:`warm_up_filter`."""
+    warm_up_projection()
+    warm_up_filter()

@@ -43,6 +43,7 @@ from ..core.depth_projection import (
 from ..core.frame_counters import FrameCounters
 from ..core.kinematics import quaternion_to_matrix, rpy_to_matrix
 from ..core.perception_config import DepthIngestConfig
+from ..core.perception_kernels import warm_up_projection
 from . import _blas_threads
 from ._fastdds import keep_large_buffers, large_data_env
 from ._messages import stamp_to_ns, xyz_to_cloud
@@ -57,6 +58,9 @@ class DepthIngest(Node):
     def __init__(self) -> None:
         super().__init__('depth_ingest')
         blas = _blas_threads.limit(1)  # small products: one thread (see _blas_threads)
+        # the projection kernel compiled (or loaded from numba's cache) now, not on the first
+        # frame (the projector itself is built on the first frame of each camera model)
+        warm_up_projection()
         robot_cfg, cfg = declare_config(self, DepthIngestConfig)
         self.cfg: DepthIngestConfig = cfg
         self.frame_id = robot_cfg.base_frame
