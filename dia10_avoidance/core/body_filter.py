@@ -302,8 +302,8 @@ class BodyFilter:
             return FilterResult(pts, np.zeros(0), FilterCounts(0, 0, 0, 0, 0, 0))
         lo, hi = geometry.bounds(self.influence_range)
         size = self.grid.size if self.grid is not None else 0.0
-        if self._work[2].size < 3 * n:
-            self._work = kernels.work_areas(n)
+        if self._work[2].size < 3 * n:  # grown in steps of 64 k points
+            self._work = kernels.work_areas(-(-n // 65536) * 65536)
         rep, counts, inside = kernels.crop_and_group(
             pts, lo.astype(np.float32), hi.astype(np.float32), size, self._table, *self._work)
         lo, hi = geometry.bounds()

@@ -80,10 +80,10 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
     ``lo``/``hi`` (float32, 3): the box, lo <= p <= hi per axis kept. ``size``: the voxel
     (m, float64); 0 makes every point in the box its own representative. ``table``: the
     voxel grid's int32 table (all -1; left so). ``wi``, ``wl``, ``wf``: work areas (int32,
-    int64, float32) of at least 2 n + 2, 6 n + 2 and 3 n values, kept by the caller so that
-    no frame allocates (and faults in) megabytes. Returns the index (into ``points``) of
-    each representative in the reference's order, its cell's point count (int64 views of
-    ``wl``) and the number of points in the box.
+    int64, float32) of at least 7 n + 1, n + 1 and 3 n values (:func:`work_areas`), kept
+    by the caller so that no frame allocates (and faults in) megabytes. Returns the index
+    (into ``points``) of each representative in the reference's order, its cell's point
+    count (int32 views of ``wi``) and the number of points in the box.
 
     As :meth:`.voxel_grid.VoxelGrid.downsample` of the points in the box: keys over the box
     of those points, runs of equal keys, the last run of a cell represents it (its first
@@ -117,8 +117,8 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
             mx1 = max(mx1, y)
             mn2 = min(mn2, z)
             mx2 = max(mx2, z)
-    rep = wl[:n]
-    counts = wl[n:2 * n]
+    rep = wi[2 * n + 1:3 * n + 1]
+    counts = wi[3 * n + 1:4 * n + 1]
     if m == 0 or size <= 0.0:
         for k in range(m):
             rep[k] = inbox[k]
@@ -136,9 +136,8 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
     d2 = np.int64(np.int32((mx2 - b2) * inv)) + 1
     cells = d0 * d1 * d2
     # the cell keys, and their runs: first point (in the box order) and key (branch-free)
-    cell = wl[2 * n:3 * n]
-    starts = wi[n:2 * n + 2]
-    keys = wl[3 * n:4 * n + 1]
+    starts = wi[n:2 * n + 1]
+    keys = wl[:n + 1]
     runs = 0
     last = np.int64(-1)
     for k in range(m):
@@ -153,12 +152,12 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
     starts[runs] = m
     mask = table.shape[0] - 1
     hashed = cells > mask + 1
-    slots = cell  # no longer needed as cells: the runs' table slots
+    slots = wi[6 * n + 1:7 * n + 1]
     for r in range(runs):  # last writer wins
         s = keys[r] & mask if hashed else keys[r]
         slots[r] = s
         table[s] = r
-    owner = wl[4 * n + 1:5 * n + 1]
+    owner = wi[4 * n + 1:5 * n + 1]
     clashes = 0
     for r in range(runs):
         w = table[slots[r]]
@@ -179,7 +178,7 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
             if keys[r] != keys[first]:
                 first = r
             owner[r] = first
-    total = wl[5 * n + 1:6 * n + 1]
+    total = wi[5 * n + 1:6 * n + 1]
     total[:runs] = 0
     for r in range(runs):
         total[owner[r]] += starts[r + 1] - starts[r]
@@ -276,9 +275,14 @@ def classify_capsules(points, centre, a, ab, r, influence, cls,
 
 
 def work_areas(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Work areas of :func:`crop_and_group` for clouds of up to ``n`` points."""
-    return (np.empty(2 * n + 2, dtype=np.int32), np.empty(6 * n + 2, dtype=np.int64),
-            np.empty(3 * n, dtype=np.float32))
+    """Work areas of :func:`crop_and_group` for clouds of up to ``n`` points (48 bytes a
+    point), resident at once (written here, so that the process's memory does not grow
+    page by page as later clouds reach further into them)."""
+    areas = (np.empty(7 * n + 1, dtype=np.int32), np.empty(n + 1, dtype=np.int64),
+             np.empty(3 * n, dtype=np.float32))
+    for a in areas:
+        a.fill(0)
+    return areas
 
 
 def warm_up_projection() -> None:
