@@ -135,16 +135,29 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
     d1 = np.int64(np.int32((mx1 - b1) * inv)) + 1
     d2 = np.int64(np.int32((mx2 - b2) * inv)) + 1
     cells = d0 * d1 * d2
-    # the cell keys, and their runs: first point (in the box order) and key (branch-free)
+    # the cell keys (int32 arithmetic below 2^31 cells, as the reference: vectorised)
+    keys = wl[:m]
+    if cells < 2**31:
+        e0 = np.int32(d0)
+        e1 = np.int32(d1)
+        for k in range(m):
+            a = np.int32((px[k] - b0) * inv)
+            b = np.int32((py[k] - b1) * inv)
+            c = np.int32((pz[k] - b2) * inv)
+            keys[k] = (c * e1 + b) * e0 + a
+    else:
+        for k in range(m):
+            a = np.int64(np.int32((px[k] - b0) * inv))
+            b = np.int64(np.int32((py[k] - b1) * inv))
+            c = np.int64(np.int32((pz[k] - b2) * inv))
+            keys[k] = (c * d1 + b) * d0 + a
+    # runs of equal keys: their first point (in the box order) and key, compacted in place
+    # (branch-free)
     starts = wi[n:2 * n + 1]
-    keys = wl[:n + 1]
     runs = 0
     last = np.int64(-1)
     for k in range(m):
-        a = np.int64(np.int32((px[k] - b0) * inv))
-        b = np.int64(np.int32((py[k] - b1) * inv))
-        c = np.int64(np.int32((pz[k] - b2) * inv))
-        key = (c * d1 + b) * d0 + a
+        key = keys[k]
         starts[runs] = k
         keys[runs] = key
         runs += key != last
