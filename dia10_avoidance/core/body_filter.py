@@ -287,7 +287,11 @@ class BodyFilter:
         return BodyGeometry('capsules', a, b, self._capsule_radii)
 
     def apply(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
-        """Filter a cloud (k x 3, base frame, finite) against the body at its stamp."""
+        """Filter a cloud (k x 3, base frame) against the body at its stamp.
+
+        The points must be finite for the reference; the compiled path ignores (does not
+        count) a point with a NaN or infinite coordinate, as if it had been removed first
+        (``cloud_to_xyz(..., finite=False)`` leaves that to it)."""
         if self.kernel:
             return self._apply_kernel(points, geometry)
         return self.apply_reference(points, geometry)
@@ -304,7 +308,7 @@ class BodyFilter:
         size = self.grid.size if self.grid is not None else 0.0
         if self._work[2].size < 3 * n:  # grown in steps of 64 k points
             self._work = kernels.work_areas(-(-n // 65536) * 65536)
-        rep, counts, inside = kernels.crop_and_group(
+        rep, counts, inside, bad = kernels.crop_and_group(
             pts, lo.astype(np.float32), hi.astype(np.float32), size, self._table, *self._work)
         lo, hi = geometry.bounds()
         centre = 0.5 * (lo + hi)
@@ -328,8 +332,8 @@ class BodyFilter:
             capped = int(counts[keep[order[self.max_points:]]].sum())
             keep, eta = keep[order[:self.max_points]], eta[order[:self.max_points]]
         body = int(counts[cls == kernels.BODY].sum())
-        far = n - inside + int(counts[cls == kernels.FAR].sum())
-        counts_out = FilterCounts(points_in=n, body=body, out_of_range=far, capped=capped,
+        far = n - bad - inside + int(counts[cls == kernels.FAR].sum())
+        counts_out = FilterCounts(points_in=n - bad, body=body, out_of_range=far, capped=capped,
                                   kept=int(counts[keep].sum()), points_out=int(keep.size))
         return FilterResult(reps[keep], eta, counts_out)
 

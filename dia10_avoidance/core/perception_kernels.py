@@ -77,13 +77,15 @@ def project_depth(depth, pitch, width, height, decimation, lo, hi, rays, origin,
 def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover - compiled
     """Influence box and voxel grouping of a (n, 3) float32 cloud (finite values).
 
-    ``lo``/``hi`` (float32, 3): the box, lo <= p <= hi per axis kept. ``size``: the voxel
+    ``lo``/``hi`` (float32, 3): the box, lo <= p <= hi per axis kept (a NaN or infinite
+    coordinate is never inside; such points are counted apart). ``size``: the voxel
     (m, float64); 0 makes every point in the box its own representative. ``table``: the
     voxel grid's int32 table (all -1; left so). ``wi``, ``wl``, ``wf``: work areas (int32,
     int64, float32) of at least 7 n + 1, n + 1 and 3 n values (:func:`work_areas`), kept
     by the caller so that no frame allocates (and faults in) megabytes. Returns the index
     (into ``points``) of each representative in the reference's order, its cell's point
-    count (int32 views of ``wi``) and the number of points in the box.
+    count (int32 views of ``wi``), the number of points in the box and the number of
+    points with a non-finite coordinate.
 
     As :meth:`.voxel_grid.VoxelGrid.downsample` of the points in the box: keys over the box
     of those points, runs of equal keys, the last run of a cell represents it (its first
@@ -101,6 +103,7 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
     hi0, hi1, hi2 = hi[0], hi[1], hi[2]
     mn0 = mn1 = mn2 = np.float32(np.inf)
     mx0 = mx1 = mx2 = np.float32(-np.inf)
+    bad = 0
     for i in range(n):  # the points in the box, compacted, and their bounds
         x = points[i, 0]
         y = points[i, 1]
@@ -117,13 +120,15 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
             mx1 = max(mx1, y)
             mn2 = min(mn2, z)
             mx2 = max(mx2, z)
+        elif (x - x) + (y - y) + (z - z) != 0.0:  # NaN or inf: not a measurement
+            bad += 1
     rep = wi[2 * n + 1:3 * n + 1]
     counts = wi[3 * n + 1:4 * n + 1]
     if m == 0 or size <= 0.0:
         for k in range(m):
             rep[k] = inbox[k]
             counts[k] = 1
-        return rep[:m], counts[:m], m
+        return rep[:m], counts[:m], m, bad
     # VoxelGrid.keys: a grid-aligned corner (float64, then float32), (p - base) / size in
     # float32, truncated; (p - base) / size grows with p, so the largest index is the
     # largest coordinate's
@@ -202,7 +207,7 @@ def crop_and_group(points, lo, hi, size, table, wi, wl, wf):  # pragma: no cover
             counts[reps] = total[r]
             reps += 1
             table[slots[r]] = -1
-    return rep[:reps], counts[:reps], m
+    return rep[:reps], counts[:reps], m, bad
 
 
 @compiled(nogil=True)

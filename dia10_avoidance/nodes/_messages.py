@@ -163,11 +163,14 @@ def read_cloud(buffer: bytes) -> SerializedCloud:
                            is_dense)
 
 
-def cloud_to_xyz(msg: PointCloud2 | SerializedCloud, copy: bool = True) -> np.ndarray:
+def cloud_to_xyz(msg: PointCloud2 | SerializedCloud, copy: bool = True,
+                 finite: bool = True) -> np.ndarray:
     """A (k x 3) float32 array of the finite x, y, z of a PointCloud2.
 
     With ``copy=False`` the array of a dense x y z float32 cloud (point_step 12, the layout
-    this package writes) is a read-only view of the message's buffer, not a copy.
+    this package writes) is a read-only view of the message's buffer, not a copy. With
+    ``finite=False`` points with a NaN or infinite coordinate are left in (for a consumer
+    that skips them itself: the compiled body filter), which saves a pass over the cloud.
     Raises MessageError for a cloud whose layout does not hold float32 x, y, z.
     """
     if msg.is_bigendian:
@@ -206,7 +209,7 @@ def cloud_to_xyz(msg: PointCloud2 | SerializedCloud, copy: bool = True) -> np.nd
     # the sum of squares (one BLAS pass) non-finite; so can huge finite values (overflow):
     # then the exact test decides.
     flat = pts.reshape(-1)
-    if np.isfinite(np.dot(flat, flat)) or np.isfinite(flat).all():
+    if not finite or np.isfinite(np.dot(flat, flat)) or np.isfinite(flat).all():
         return pts
     return pts[np.isfinite(pts).all(axis=1)]
 

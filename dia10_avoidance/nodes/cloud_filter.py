@@ -159,7 +159,9 @@ class CloudFilter(Node):
                        f'{self.frame_id!r} (no TF lookup is done)')
             return
         try:
-            points = cloud_to_xyz(msg, copy=False)  # a view of the serialized buffer
+            # a view of the serialized buffer; the compiled filter skips non-finite points
+            # itself (one pass over the cloud less)
+            points = cloud_to_xyz(msg, copy=False, finite=not self.filter.kernel)
         except MessageError as exc:
             self._drop('malformed', str(exc))
             return

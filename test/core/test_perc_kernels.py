@@ -198,3 +198,21 @@ def test_filter_kernel_on_realistic_frames(robot, profile):
             g = pipe.filter.geometry(q)
             assert_same_result(pipe.filter.apply(points, g),
                                pipe.filter.apply_reference(points, g))
+
+
+def test_filter_kernel_skips_non_finite_points(robot):
+    """As if cloud_to_xyz had removed them: not counted, never kept (the node leaves them to
+    the kernel, cloud_to_xyz(..., finite=False))."""
+    rng = np.random.default_rng(8)
+    filt = BodyFilter(robot)
+    q = robot.neutral()
+    g = filt.geometry(q)
+    pts = scene(robot, q, rng, 8000)
+    bad = pts.copy()
+    rows = rng.choice(len(bad), 500, replace=False)
+    for j, value in enumerate((np.nan, np.inf, -np.inf)):
+        bad[rows[j::3], rng.integers(0, 3, size=rows[j::3].size)] = value
+    finite = np.isfinite(bad).all(axis=1)
+    got, want = filt.apply(bad, g), filt.apply_reference(bad[finite], g)
+    assert got.counts.points_in == finite.sum() < len(bad)
+    assert_same_result(got, want)

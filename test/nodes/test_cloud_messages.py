@@ -111,3 +111,11 @@ def test_other_serialized_layouts_are_read_and_truncated_ones_refused():
             read_cloud(blob[:cut])
     with pytest.raises(MessageError):
         read_cloud(b'\x07' + blob[1:])
+
+
+def test_cloud_to_xyz_can_leave_non_finite_points_in():
+    pts = np.array([[0.0, 1.0, 2.0], [np.nan, 0.0, 0.0], [1.0, np.inf, 0.0]],
+                   dtype=np.float32)
+    msg = xyz_to_cloud(pts, 'b', Time())
+    np.testing.assert_array_equal(cloud_to_xyz(msg), pts[:1])
+    np.testing.assert_array_equal(cloud_to_xyz(msg, copy=False, finite=False), pts)
