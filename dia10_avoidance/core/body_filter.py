@@ -253,7 +253,7 @@ class BodyFilter:
         self.kernel = kernels.KERNELS
         if self.kernel:
             # the kernels' own table (the grid's, for the reference, stays untouched)
-            self._table = np.full(1 << 21, -1, dtype=np.int32)
+            self._table = kernels.resident(1 << 21, np.int32, fill=-1)
             self._work = kernels.work_areas(0)  # grown to the largest cloud
             kernels.warm_up_filter()  # compiled now (or loaded from the cache), not on a cloud
 

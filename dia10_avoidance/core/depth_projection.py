@@ -258,8 +258,9 @@ class DepthProjector:
         return rows
 
     def output_buffer(self) -> np.ndarray:
-        """A float32 buffer that :meth:`project` can write any frame's points into."""
-        return np.empty(3 * self.pixel_count(), dtype=np.float32)
+        """A float32 buffer that :meth:`project` can write any frame's points into
+        (resident at once, outside malloc's heap: :func:`.perception_kernels.resident`)."""
+        return kernels.resident(3 * self.pixel_count(), np.float32)
 
     def project(self, depth: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Points (k x 3, float32, base frame) of the valid pixels of one depth frame.

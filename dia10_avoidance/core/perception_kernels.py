@@ -26,13 +26,16 @@ several seconds, loading well under one).
 
 from __future__ import annotations
 
+import mmap
+
 import numpy as np
 
 from .compiled import AVAILABLE as KERNELS
 from .compiled import compiled
 
 __all__ = ['KERNELS', 'classify_capsules', 'classify_spheres', 'crop_and_group',
-           'project_depth', 'warm_up', 'warm_up_filter', 'warm_up_projection', 'work_areas']
+           'project_depth', 'resident', 'warm_up', 'warm_up_filter', 'warm_up_projection',
+           'work_areas']
 
 # classes of classify_*
 BODY, NEAR, FAR = 0, 1, 2
@@ -292,15 +295,22 @@ def classify_capsules(points, centre, a, ab, r, influence, cls,
         cls[j] = BODY if e <= 0.0 else (NEAR if e <= infl else FAR)
 
 
+def resident(size: int, dtype: type, fill: int = 0) -> np.ndarray:
+    """A ``size`` array of ``dtype`` in a memory mapping of its own, written through (so
+    resident at once: the process's memory does not grow page by page as later clouds
+    reach further into it) and outside malloc's heap (whose reuse of the message buffers
+    it would otherwise fragment)."""
+    nbytes = max(1, size * np.dtype(dtype).itemsize)
+    array = np.frombuffer(mmap.mmap(-1, nbytes), dtype=dtype, count=size)
+    array.fill(fill)
+    return array
+
+
 def work_areas(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Work areas of :func:`crop_and_group` for clouds of up to ``n`` points (48 bytes a
-    point), resident at once (written here, so that the process's memory does not grow
-    page by page as later clouds reach further into them)."""
-    areas = (np.empty(7 * n + 1, dtype=np.int32), np.empty(n + 1, dtype=np.int64),
-             np.empty(3 * n, dtype=np.float32))
-    for a in areas:
-        a.fill(0)
-    return areas
+    point), :func:`resident`."""
+    return (resident(7 * n + 1, np.int32), resident(n + 1, np.int64),
+            resident(3 * n, np.float32))
 
 
 def warm_up_projection() -> None:
