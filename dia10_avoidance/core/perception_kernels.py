@@ -1,12 +1,13 @@
 """Compiled kernels of the perception path: depth projection and the body filter's crop.
 
-Each kernel is one pass (numba, :mod:`.compiled`, ``nogil=True``: perception is outside the
-control loop, so the executor thread releases the interpreter lock while it runs) over
-data the numpy references (:class:`.depth_projection.DepthProjector`,
-:class:`.body_filter.BodyFilter`) process in several whole-array steps. They compute the
-same, and the references run instead when numba is missing or ``DIA10_NO_KERNELS=1``
-(``KERNELS`` is False). The callers compile them at construction (:func:`warm_up`,
-:func:`warm_up_projection`, :func:`warm_up_filter`), so no frame pays the compilation;
+Each kernel does in a few compiled loops (numba, :mod:`.compiled`, ``nogil=True``:
+perception is outside the control loop, so the executor thread releases the interpreter
+lock while it runs) what the numpy references (:class:`.depth_projection.DepthProjector`,
+:class:`.body_filter.BodyFilter`) do in several whole-array steps with their intermediate
+arrays. They compute the same, and the references run instead when numba is missing or
+``DIA10_NO_KERNELS=1`` (``KERNELS`` is False). The callers compile them at construction
+(:func:`warm_up`, :func:`warm_up_projection`, :func:`warm_up_filter`), so no frame pays
+the compilation;
 ``cache=True`` loads them from __pycache__ after the first process (compiling takes
 several seconds, loading well under one).
 
