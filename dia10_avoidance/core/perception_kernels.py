@@ -7,9 +7,8 @@ lock while it runs) what the numpy references (:class:`.depth_projection.DepthPr
 arrays. They compute the same, and the references run instead when numba is missing or
 ``DIA10_NO_KERNELS=1`` (``KERNELS`` is False). The callers compile them at construction
 (:func:`warm_up`, :func:`warm_up_projection`, :func:`warm_up_filter`), so no frame pays
-the compilation;
-``cache=True`` loads them from __pycache__ after the first process (compiling takes
-several seconds, loading well under one).
+the compilation; ``cache=True`` loads them from __pycache__ after the first process
+(compiling takes several seconds, loading well under one).
 
 - :func:`project_depth`: eq. (23)-(24), p_r = z_p ray + p_rd for the pixels inside their
   depth window, written in pixel order into a caller's float32 buffer (the message data).
