@@ -176,6 +176,7 @@ class DepthProjector:
         self.rays = tuple(np.ascontiguousarray(r, dtype=np.float32) for r in rays)
         self.origin = origin.astype(np.float32)
         self._rows: dict[np.dtype, np.ndarray] = {}  # see _ray_rows
+        self._scratch: np.ndarray | None = None  # project()'s buffer when given none
         self._origin_scalar = (*(float(v) for v in self.origin), 0.0)
         z_lo = np.full(rays[0].shape, self.min_range)
         z_hi = np.full(rays[0].shape, self.max_range)
@@ -269,7 +270,9 @@ class DepthProjector:
         (16UC1) or float32 metres (32FC1). Eq. (23)-(24): p_r = z_p ray + p_rd, with z_p in
         raw units and the ray per raw unit. ``out`` (optional, from :meth:`output_buffer`):
         where the compiled kernel writes the points, which are then a view of it, valid
-        until it is written again (the reference path allocates its own).
+        until it is written again. Without it the points are an array of their own (the
+        kernel writes into the projector's scratch buffer, then they are copied; the
+        reference path allocates its own).
         """
         if self.kernel:
             return self._project_kernel(depth, out)
@@ -296,8 +299,11 @@ class DepthProjector:
         flat = np.lib.stride_tricks.as_strided(
             depth, shape=((cam.height - 1) * pitch + cam.width,), strides=(item,),
             writeable=False)
-        if out is None:
-            out = self.output_buffer()
+        own = out is None
+        if own:  # into a scratch buffer of the projector's, then a copy of the points
+            if self._scratch is None:
+                self._scratch = self.output_buffer()
+            out = self._scratch
         elif out.dtype != np.float32 or out.size < 3 * self.pixel_count() or \
                 not out.flags.c_contiguous:
             raise ValueError(f'out must be a contiguous float32 buffer of at least '
@@ -305,7 +311,8 @@ class DepthProjector:
         rays = self._ray_rows(depth.dtype).view(np.float32).reshape(-1)
         count = kernels.project_depth(flat, pitch, cam.width, cam.height, self.decimation, lo,
                                       hi, rays, self.origin, out.reshape(-1))
-        return out.reshape(-1)[:3 * count].reshape(count, 3)
+        points = out.reshape(-1)[:3 * count].reshape(count, 3)
+        return points.copy() if own else points
 
     def project_reference(self, depth: np.ndarray) -> np.ndarray:
         """:meth:`project` in numpy and OpenCV (the reference of the compiled kernel)."""

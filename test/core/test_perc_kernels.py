@@ -216,3 +216,13 @@ def test_filter_kernel_skips_non_finite_points(robot):
     got, want = filt.apply(bad, g), filt.apply_reference(bad[finite], g)
     assert got.counts.points_in == finite.sum() < len(bad)
     assert_same_result(got, want)
+
+
+def test_projection_without_a_buffer_returns_arrays_of_their_own():
+    cam = CameraModel(16, 12, fx=15.0, fy=15.0, cx=7.5, cy=5.5)
+    proj = DepthProjector(cam, KINECT, 0.8, 4.0)
+    first = proj.project(np.full((12, 16), 2000, dtype=np.uint16))
+    keep = first.copy()
+    second = proj.project(np.full((12, 16), 3000, dtype=np.uint16))
+    assert not np.shares_memory(first, second)
+    assert same_bits(first, keep) and not same_bits(second, keep)
