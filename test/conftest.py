@@ -16,6 +16,31 @@ ROOT = Path(__file__).resolve().parents[1]
 PROFILE = ROOT / 'config' / 'dia10.yaml'
 
 
+def pytest_sessionstart(session):
+    """Compile the numba kernels once, here, into their cache (a clean clone has none): the
+    node processes the tests start then load them in well under a second instead of each
+    compiling for seconds inside a test's start-up wait."""
+    from dia10_avoidance.core import compiled
+
+    if not compiled.AVAILABLE:
+        return
+    import dataclasses
+
+    from dia10_avoidance.core.config import load_profile, urdf_xml
+    from dia10_avoidance.core.controller import ReactiveController
+    from dia10_avoidance.core.kinematics import RobotModel
+    from dia10_avoidance.core.perception_kernels import warm_up
+
+    warm_up()
+    prof = load_profile(ROOT / 'config' / 'real_cell.yaml')  # every layer on
+    r = prof.robot
+    model = RobotModel.from_urdf_string(urdf_xml(r), r.controlled_joints, r.tool_frame,
+                                        r.base_frame)
+    cfg = prof['controller']
+    cfg = dataclasses.replace(cfg, ee_yield=dataclasses.replace(cfg.ee_yield, links=True))
+    ReactiveController(model, cfg, r.sphere_spacing)
+
+
 @pytest.fixture(scope='session')
 def profile():
     from dia10_avoidance.core.config import load_profile
