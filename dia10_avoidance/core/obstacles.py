@@ -60,7 +60,7 @@ class ObstacleIndex:
         labels = np.repeat(np.arange(len(obstacles), dtype=float),
                            [o.points.shape[0] for o in obstacles])
         pause()
-        self._tree4 = np.column_stack([points, labels * _LABEL_SPACING])
+        self._points, self._point_labels = points, labels  # for the cKDTree, when built
         self._tree: cKDTree | None = None
         if KERNELS:
             # the compiled loop's trees, one per obstacle (kdtree.py; the GIL released); the
@@ -89,7 +89,8 @@ class ObstacleIndex:
 
     def _build_tree(self) -> cKDTree:
         # Unbalanced, non-compact trees build and answer faster for clouds like these.
-        return cKDTree(self._tree4, balanced_tree=False, compact_nodes=False)  # no GIL
+        rows = np.column_stack([self._points, self._point_labels * _LABEL_SPACING])
+        return cKDTree(rows, balanced_tree=False, compact_nodes=False)  # no GIL
 
 
 @dataclass(frozen=True)
