@@ -142,6 +142,10 @@ class ReactiveController:
                                    cfg.limits.velocity_scale * robot.theta_velocity_limits,
                                    acc, cfg.limits.position_margin)
         self._weights = JointWeights(lower, upper, cfg.limits.weight_max)  # eq. (8-9)
+        # Beyond this room (rad) to every soft limit no position limit can bind the command:
+        # the braking term sqrt(2 a room) is above half of any joint's speed limit there.
+        v_half = 0.5 * cfg.limits.velocity_scale * robot.theta_velocity_limits
+        self._room_check = float(np.max(v_half ** 2 / (2.0 * acc)))
         ref = cfg.reference
         self.reference = ReferenceGenerator(PathLimits(
             ref.speed, ref.acceleration, ref.angular_speed, ref.angular_acceleration))
@@ -450,23 +454,53 @@ class ReactiveController:
         (eq. 14-17), then the limits; the result becomes the previous command."""
         cfg = self.cfg
         sigma = links.sigma if links is not None and links.active else None
-        if self.kernel:  # the same in one compiled call
-            pinv, u_task, null, projected = solve_compiled(
-                frame.jacobian, self._weights, theta_c, cfg.singularity.threshold,
-                cfg.singularity.damping, v_c, sigma,
-                self._null_prev if self._null_prev.any() else None)
-        else:
-            w = self._weights(theta_c)
-            pinv = weighted_pseudo_inverse(frame.jacobian, w, cfg.singularity.threshold,
-                                           cfg.singularity.damping)
-            u_task = pinv.solve(v_c)
-            null = None if sigma is None else pinv.null_motion(sigma)
-            projected = pinv.project(self._null_prev) if self._null_prev.any() else None
+        jacobian = frame.jacobian
+        for _ in range(self.n):
+            pinv, u_task, null, projected = self._pseudo_inverse(jacobian, theta_c, v_c, sigma)
+            blocked = self._blocked(theta_c, u_task, speed)
+            if blocked is None:
+                break
+            # A joint at its soft limit that the task would move further would scale the
+            # whole task command to ~0 (step 2 of motion_limits.py keeps the direction):
+            # the arm stalls there for good. Its column is taken out and the task solved by
+            # the other joints (saturation in the null space, Flacco et al. 2012).
+            jacobian = jacobian * (~blocked)
+            flags |= StatusFlags.JOINT_LIMIT
         if pinv.damped:
             flags |= StatusFlags.DECELERATING_SINGULARITY
         u_null = np.zeros(self.n) if null is None else cfg.alpha * null
         limited, flags = self._limit(u_task, u_null, theta_c, speed, flags, projected)
         return limited, pinv, u_task, u_null, flags
+
+    def _pseudo_inverse(self, jacobian: np.ndarray, theta_c: np.ndarray, v_c: np.ndarray,
+                        sigma: np.ndarray | None):
+        """(pinv, u_task, the null-space motion of sigma, the previous null-space command
+        projected) for ``jacobian`` (eq. 7-9, 14-15)."""
+        cfg = self.cfg
+        if self.kernel:  # the same in one compiled call
+            return solve_compiled(jacobian, self._weights, theta_c, cfg.singularity.threshold,
+                                  cfg.singularity.damping, v_c, sigma,
+                                  self._null_prev if self._null_prev.any() else None)
+        w = self._weights(theta_c)
+        pinv = weighted_pseudo_inverse(jacobian, w, cfg.singularity.threshold,
+                                       cfg.singularity.damping)
+        return (pinv, pinv.solve(v_c), None if sigma is None else pinv.null_motion(sigma),
+                pinv.project(self._null_prev) if self._null_prev.any() else None)
+
+    def _blocked(self, theta_c: np.ndarray, u_task: np.ndarray,
+                 speed: float) -> np.ndarray | None:
+        """The joints whose position limit binds the task command: the velocity box of
+        motion_limits.py narrowed by the room left (below half the joint's speed limit) and
+        u_task asking for more than it allows, toward that limit. None when there is none
+        (the usual case: checked on the room first)."""
+        up, down = self.limits.room(theta_c)
+        if min(up.min(), down.min()) > self._room_check:
+            return None
+        lo, hi = self.limits.velocity_box(theta_c, self.period, speed)
+        half = 0.5 * speed * self.limits.max_velocity
+        blocked = (((u_task > hi) & (hi < half) & (u_task > 0.0))
+                   | ((u_task < lo) & (lo > -half) & (u_task < 0.0)))
+        return blocked if blocked.any() else None
 
     def _limit(self, u_task: np.ndarray, u_null: np.ndarray, theta_c: np.ndarray,
                speed: float, flags: StatusFlags, null_projected: np.ndarray | None = None):

@@ -242,3 +242,45 @@ def test_with_the_yielding_reference_the_tool_gives_way_by_centimetres_and_retur
     _, plain, _ = tool_scenario(robot, profile, t_leave=t_leave)
     plain_pos = np.array([o.frame.tool_position for o in plain.run(t_leave)])
     assert ((P0 - plain_pos) @ direction).max() < 0.01
+
+
+def test_a_joint_at_its_limit_does_not_stall_the_task(robot, profile):
+    """A joint at its soft limit that the task's least-norm solution would move further:
+    the direction-keeping limiter (motion_limits.py step 2) would scale the whole command
+    to ~0 and the arm would stall there for good (s14 of the suite under the full layer
+    ended 0.42 m from its goal). The controller takes that joint's column out and solves
+    the task with the others: the tool reaches the goal, the joint stays at its limit."""
+    ctrl = controller(robot, profile)
+    margin = ctrl.limits.margin
+    k = 4  # the elbow (arm_left_joint_4_u) at its lower soft limit
+    theta = robot.controlled(ctrl.q_template).copy()
+    theta[k] = ctrl.limits.lower[k] + margin
+    frame = ctrl.points.evaluate(robot.with_controlled(ctrl.q_template, theta))
+    # A 6 cm move of the tool whose least-norm solution drives the elbow into that limit
+    for d in np.vstack([np.eye(3), -np.eye(3)]):
+        v_c = np.concatenate([0.1 * d, np.zeros(3)])
+        if ctrl._pseudo_inverse(frame.jacobian, theta, v_c, None)[1][k] < -1e-3:
+            break
+    else:
+        pytest.fail('no direction drives the elbow into its limit')
+    goal = frame.tool_position + 0.06 * d
+
+    def run(c):
+        sim = Sim(c, theta=theta.copy())
+        sim.run(0.1)  # the reference starts from the measured pose
+        c.set_goal(goal, frame.tool_rotation)
+        sim.run(2.0)
+        return sim
+
+    sim = run(ctrl)
+    q = robot.with_controlled(ctrl.q_template, sim.theta)
+    assert np.linalg.norm(robot.tool_pose(q)[0] - goal) < 1e-3
+    thetas = np.array(sim.thetas)
+    assert np.all(thetas[:, k] <= ctrl.limits.upper[k] - margin + 1e-9)
+    assert np.all(thetas[:, k] >= ctrl.limits.lower[k] + margin - 1e-9)
+    # Without taking the column out (the limiter alone) the arm does not get there.
+    stalled = controller(robot, profile)
+    stalled._blocked = lambda *args: None
+    sim = run(stalled)
+    q = robot.with_controlled(stalled.q_template, sim.theta)
+    assert np.linalg.norm(robot.tool_pose(q)[0] - goal) > 0.03
