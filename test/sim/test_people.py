@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 import re
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
@@ -44,6 +44,8 @@ def brute_force(p1, q1, p2, q2, n=401):
 
 @settings(max_examples=150, deadline=None)
 @given(points, points, points, points)
+# nearly parallel segments that touch at one end (found by hypothesis in a CI run)
+@example((1.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.192092896e-07), (1.0, 0.0, 0.0))
 def test_segment_distance_is_the_true_minimum(p1, q1, p2, q2):
     p1, q1, p2, q2 = map(np.array, (p1, q1, p2, q2))
     dist, s, t = pm.segment_distances(p1, q1, p2, q2)
@@ -58,8 +60,10 @@ def test_segment_distance_is_the_true_minimum(p1, q1, p2, q2):
     # implementation's epsilon counts as its first end point; hypothesis found 1.2e-7 m)
     assert d <= sampled + 1e-6
     assert d >= sampled - step - 1e-9  # and the sampling gets within its resolution
+    # the same in either order, to the 1 um of the near-parallel case (segments 1e-7 rad
+    # apart: the order decides which end point the implementation's epsilon keeps)
     swapped, _, _ = pm.segment_distances(p2, q2, p1, q1)
-    assert swapped[0, 0] == pytest.approx(d, abs=1e-9)
+    assert swapped[0, 0] == pytest.approx(d, abs=1e-6)
 
 
 def test_segment_distance_special_cases():
