@@ -5,12 +5,19 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from hypothesis import settings
 import pytest
 
 # Every rclpy context of the test process and every node process it starts discovers only
 # on this machine; each test picks its own ROS_DOMAIN_ID (see ros_harness.py).
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_STATIC_PEERS', None)
+
+# Property tests draw the same examples on every run (a gate must not fail by chance);
+# DIA10_HYPOTHESIS_PROFILE=explore draws new ones, to look for failures on purpose.
+settings.register_profile('gate', derandomize=True)
+settings.register_profile('explore', derandomize=False)
+settings.load_profile(os.environ.get('DIA10_HYPOTHESIS_PROFILE', 'gate'))
 
 ROOT = Path(__file__).resolve().parents[1]
 PROFILE = ROOT / 'config' / 'dia10.yaml'
