@@ -213,24 +213,28 @@ class DepthProjector:
     def matches(self, camera: CameraModel) -> bool:
         return camera == self.camera
 
-    def valid_mask(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The pixels inside their depth window (a flat bool mask over the decimated grid)
-        and the flat raw depth. uint16 input is 16UC1 millimetres; float32 is metres (NaN
-        and inf fail every comparison, so they are never valid)."""
+    def _window(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The per-pixel depth window in the raw units of ``depth`` (mm for uint16, m for
+        float32), after checking its size against the camera model (DepthError if not)."""
         cam = self.camera
         if depth.shape != (cam.height, cam.width):
             raise DepthError('size', f'image is {depth.shape[1]} x {depth.shape[0]}, camera '
                              f'model {cam.width} x {cam.height}')
+        if depth.dtype == np.uint16:
+            return self.window_mm
+        if depth.dtype == np.float32:
+            return self.window_m
+        raise DepthError('encoding', f'depth array of type {depth.dtype}')
+
+    def valid_mask(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pixels inside their depth window (a flat bool mask over the decimated grid)
+        and the flat raw depth. uint16 input is 16UC1 millimetres; float32 is metres (NaN
+        and inf fail every comparison, so they are never valid)."""
+        lo, hi = self._window(depth)
         d = self.decimation
         if d > 1:
             depth = depth[::d, ::d]
         flat = depth.reshape(-1)  # copies only when decimated or the rows are padded
-        if flat.dtype == np.uint16:
-            lo, hi = self.window_mm
-        elif flat.dtype == np.float32:
-            lo, hi = self.window_m
-        else:
-            raise DepthError('encoding', f'depth array of type {flat.dtype}')
         with np.errstate(invalid='ignore'):
             mask = flat >= lo
             mask &= flat <= hi
@@ -281,15 +285,7 @@ class DepthProjector:
     def _project_kernel(self, depth: np.ndarray, out: np.ndarray | None) -> np.ndarray:
         """:meth:`project` in one compiled pass (perception_kernels.project_depth)."""
         cam = self.camera
-        if depth.shape != (cam.height, cam.width):
-            raise DepthError('size', f'image is {depth.shape[1]} x {depth.shape[0]}, camera '
-                             f'model {cam.width} x {cam.height}')
-        if depth.dtype == np.uint16:
-            lo, hi = self.window_mm
-        elif depth.dtype == np.float32:
-            lo, hi = self.window_m
-        else:
-            raise DepthError('encoding', f'depth array of type {depth.dtype}')
+        lo, hi = self._window(depth)
         item = depth.dtype.itemsize
         if depth.strides[1] != item or depth.strides[0] % item or depth.strides[0] < 0 \
                 or not depth.dtype.isnative:
