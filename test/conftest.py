@@ -31,21 +31,17 @@ def pytest_sessionstart(session):
 
     if not compiled.AVAILABLE:
         return
-    import dataclasses
-
     from dia10_avoidance.core.config import load_profile, urdf_xml
     from dia10_avoidance.core.controller import ReactiveController
     from dia10_avoidance.core.kinematics import RobotModel
     from dia10_avoidance.core.perception_kernels import warm_up
 
     warm_up()
-    prof = load_profile(ROOT / 'config' / 'real_cell.yaml')  # every layer on
+    prof = load_profile(ROOT / 'config' / 'real_cell.yaml')  # every layer on, Y3 too
     r = prof.robot
     model = RobotModel.from_urdf_string(urdf_xml(r), r.controlled_joints, r.tool_frame,
                                         r.base_frame)
-    cfg = prof['controller']
-    cfg = dataclasses.replace(cfg, ee_yield=dataclasses.replace(cfg.ee_yield, links=True))
-    ReactiveController(model, cfg, r.sphere_spacing)
+    ReactiveController(model, prof['controller'], r.sphere_spacing)
 
 
 @pytest.fixture(scope='session')

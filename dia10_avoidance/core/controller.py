@@ -69,7 +69,7 @@ from .pose_control import clamp_norm, orientation_error, pose_control, position_
 from .pseudo_inverse import solve_compiled, weighted_pseudo_inverse
 from .references import PathLimits, PoseSample, ReferenceGenerator
 from .ssm import SsmMonitor, SsmOutput
-from .yielding import YieldingOffset, link_yield_compiled, link_yield_velocity
+from .yielding import YieldingOffset, link_yield
 
 _STATUS: dict[int, ControllerStatus] = {}
 
@@ -179,10 +179,8 @@ class ReactiveController:
             solve_compiled(frame.jacobian, self._weights, theta, cfg.singularity.threshold,
                            cfg.singularity.damping, np.zeros(6), zero, zero)
             if cfg.ee_yield.enabled and cfg.ee_yield.links:
-                link_yield_compiled(frame.jacobian, frame.world_jacobian, frame.support_mask,
-                                    frame.centres, np.zeros(1, dtype=np.int64),
-                                    frame.centres[:1] + 0.1, np.ones(1), self._weights, theta,
-                                    0.35, 0.6, 9.0, 0.05)
+                link_yield(frame, np.zeros(1, dtype=np.int64), frame.centres[:1] + 0.1,
+                           np.ones(1), self._weights, theta, 0.35, 0.6, 9.0, 0.05)
         # Obstacle velocities for the escape law and the monitor: the tracker is touched
         # only by observe() (the cloud thread); step() reads the frozen ObstacleMotion.
         self.tracker = (ObstacleTracker(cfg.tracking)
@@ -541,19 +539,10 @@ class ReactiveController:
         arm = self.points.arm_spheres[links.spheres]
         if not arm.any():
             return np.zeros(3)
-        spheres = links.spheres[arm]
-        if self.kernel:
-            v_l, _ = link_yield_compiled(
-                frame.jacobian, frame.world_jacobian, frame.support_mask, frame.centres,
-                spheres, links.points[arm], links.eta[arm], self._weights, theta_c,
-                cfg.ee_yield.link_speed, cfg.link_eta_lim, cfg.ee_b, cfg.singularity.damping)
-        else:
-            diff = frame.centres[spheres] - links.points[arm]
-            norm = np.sqrt(np.einsum('ai,ai->a', diff, diff))
-            grads = frame.distance_gradients(spheres, diff / np.maximum(norm, 1e-9)[:, None])
-            v_l, _ = link_yield_velocity(frame.jacobian, grads, links.eta[arm],
-                                         self._weights(theta_c), cfg.ee_yield.link_speed,
-                                         cfg.link_eta_lim, cfg.ee_b, cfg.singularity.damping)
+        v_l, _ = link_yield(frame, links.spheres[arm], links.points[arm], links.eta[arm],
+                            self._weights, theta_c, cfg.ee_yield.link_speed,
+                            cfg.link_eta_lim, cfg.ee_b, cfg.singularity.damping,
+                            kernel=self.kernel)
         return v_l
 
     def _protective_stop(self, t: float, frame: ControlFrame, theta_c: np.ndarray,

@@ -28,6 +28,7 @@ import numpy as np
 
 from .compiled import AVAILABLE as KERNEL_AVAILABLE
 from .compiled import compiled
+from .control_points import ControlFrame
 from .joint_weights import JointWeights
 from .pseudo_inverse import weight_arrays, weights_inv_sqrt_kernel
 
@@ -102,35 +103,26 @@ def link_yield_velocity(jacobian: np.ndarray, gradients: np.ndarray, eta: np.nda
     return jacobian[:3] @ u, u
 
 
-def link_yield_compiled(jacobian: np.ndarray, world_jacobian: np.ndarray, mask: np.ndarray,
-                        centres: np.ndarray, spheres: np.ndarray, points: np.ndarray,
-                        eta: np.ndarray, weights: JointWeights, theta: np.ndarray,
-                        speed: float, reach: float, slope: float, damping: float,
-                        orientation_weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`link_yield_velocity` for the pairs (sphere ``spheres[i]``, obstacle point
-    ``points[i]``), grad eta_i = J_c^T n_i formed as ControlFrame.distance_gradients forms
-    it (from ``world_jacobian``, ``mask`` and ``centres`` of the frame), W =
-    ``weights(theta)``: one compiled call (numpy where numba is not available)."""
-    if not KERNEL_AVAILABLE:
-        grads = _gradients(world_jacobian, mask, centres, spheres, points)
-        return link_yield_velocity(jacobian, grads, eta, weights(theta), speed, reach,
+def link_yield(frame: ControlFrame, spheres: np.ndarray, points: np.ndarray,
+               eta: np.ndarray, weights: JointWeights, theta: np.ndarray, speed: float,
+               reach: float, slope: float, damping: float, orientation_weight: float = 1.0,
+               kernel: bool = KERNEL_AVAILABLE) -> tuple[np.ndarray, np.ndarray]:
+    """(Y3) for the pairs (sphere ``spheres[i]`` of ``frame``, obstacle point ``points[i]``,
+    gap ``eta[i]``), with n_i = unit(c_i - o_i) and W = ``weights(theta)``: v_L and u_L of
+    :func:`link_yield_velocity`. ``kernel``: in one compiled call (gradients, W and the
+    solve), else frame.distance_gradients and the numpy reference."""
+    if not (kernel and KERNEL_AVAILABLE):
+        diff = frame.centres[spheres] - points
+        norm = np.sqrt(np.einsum('ai,ai->a', diff, diff))
+        grads = frame.distance_gradients(spheres, diff / np.maximum(norm, 1e-9)[:, None])
+        return link_yield_velocity(frame.jacobian, grads, eta, weights(theta), speed, reach,
                                    slope, damping, orientation_weight)
-    return _link_yield_kernel(jacobian, world_jacobian, mask, centres,
-                              np.asarray(spheres, dtype=np.int64),
+    return _link_yield_kernel(frame.jacobian, frame.world_jacobian, frame.support_mask,
+                              frame.centres, np.asarray(spheres, dtype=np.int64),
                               np.ascontiguousarray(points, dtype=float),
                               np.ascontiguousarray(eta, dtype=float),
                               np.asarray(theta, dtype=float), *weight_arrays(weights),
                               speed, reach, slope, damping, orientation_weight)
-
-
-def _gradients(world_jacobian: np.ndarray, mask: np.ndarray, centres: np.ndarray,
-               spheres: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """grad eta_i = mask_i * ([n_i, c_i x n_i] . J_world), n_i = unit(c_i - o_i) (a x n)."""
-    c = centres[spheres]
-    diff = c - points
-    n = diff / np.maximum(np.linalg.norm(diff, axis=1), 1e-9)[:, None]
-    g = np.hstack([n, np.cross(c, n)])
-    return mask[spheres] * (g @ world_jacobian)
 
 
 @compiled

@@ -263,9 +263,9 @@ def test_kdtree_answers_as_the_ckdtree_also_with_repeated_and_degenerate_points(
 
 
 def test_link_yield_kernel_matches_its_reference(robot, points):
-    """(Y3) compiled against distance_gradients + link_yield_velocity: random configurations
-    and obstacle points near random spheres, 0-5 pairs."""
-    from dia10_avoidance.core.yielding import link_yield_compiled, link_yield_velocity
+    """(Y3) compiled against its reference (distance_gradients + link_yield_velocity):
+    random configurations and obstacle points near random spheres, 0-5 pairs."""
+    from dia10_avoidance.core.yielding import link_yield
 
     rng = np.random.default_rng(11)
     weights = JointWeights(robot.theta_lower, robot.theta_upper, 1e4)
@@ -275,13 +275,8 @@ def test_link_yield_kernel_matches_its_reference(robot, points):
         spheres = rng.integers(0, frame.centres.shape[0], size=k % 6)
         obstacle = frame.centres[spheres] + rng.normal(scale=0.2, size=(spheres.size, 3))
         eta = rng.uniform(-0.05, 0.7, size=spheres.size)
-        got = link_yield_compiled(frame.jacobian, frame.world_jacobian, frame.support_mask,
-                                  frame.centres, spheres, obstacle, eta, weights, theta,
-                                  0.35, 0.6, 9.0, 0.05)
-        diff = frame.centres[spheres] - obstacle
-        normals = diff / np.linalg.norm(diff, axis=1)[:, None]
-        grads = frame.distance_gradients(spheres, normals)
-        want = link_yield_velocity(frame.jacobian, grads, eta, weights(theta), 0.35, 0.6,
-                                   9.0, 0.05)
+        args = (frame, spheres, obstacle, eta, weights, theta, 0.35, 0.6, 9.0, 0.05)
+        got = link_yield(*args, kernel=True)
+        want = link_yield(*args, kernel=False)
         assert_close(got[0], want[0])
         assert_close(got[1], want[1])
