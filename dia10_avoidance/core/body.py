@@ -95,6 +95,23 @@ def capsules(shapes: Sequence[LinkShape], state: KinematicState) -> CapsuleSet:
     return CapsuleSet(a, b, np.array([s.radius for s in shapes], dtype=float))
 
 
+def fixed_shapes(shapes: Sequence[LinkShape], state: KinematicState,
+                 tol: float = 1e-9) -> np.ndarray:
+    """Which link shapes no controlled joint can move away from anything (bool, (k,)).
+
+    A capsule is fixed when both its end points have zero velocity for every joint
+    velocity at ``state`` (their point Jacobians vanish, :meth:`KinematicState.point_jacobians`,
+    to ``tol`` m/rad): the links before the first controlled joint, and a link lying on the
+    axis of every joint that moves it (the DIA10's torso column on the torso joint's axis
+    turns in place). A person who comes within d of a fixed shape bounds the clearance any
+    controller can keep to d (docs/evaluation.md, claim (b)).
+    """
+    joints = np.array([s.joint for s in shapes], dtype=int)
+    speeds = [np.abs(state.point_jacobians(joints, np.array([getattr(s, end) for s in shapes])))
+              .max(axis=(1, 2)) for end in ('a', 'b')]
+    return (speeds[0] <= tol) & (speeds[1] <= tol)
+
+
 def point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distances (m x k) from every point (m x 3) to every segment a_k-b_k (k x 3)."""
     points = np.asarray(points, dtype=float)

@@ -140,6 +140,43 @@ def approach_speed(scenario: Scenario) -> float:
 
 # scenarios ----------------------------------------------------------------------------------
 
+BOUND_STEP = 0.01  # s, time step of the fixed-part bound
+
+
+def fixed_part_bound(scenario: Scenario, step: float = BOUND_STEP) -> dict[str, Any] | None:
+    """How close the people come to the robot's fixed parts: a bound on any clearance.
+
+    The fixed parts are the link shapes no controlled joint moves (core/body.py
+    fixed_shapes: on the DIA10 the base and the torso column, which turns in place). The
+    people follow their script whatever the robot does, so a person passing d m from a
+    fixed part bounds the minimum clearance of every variant to d: claim (b) cannot hold in
+    a scenario whose bound is under 0.15 m. Sampled every ``step`` s. None without fixed
+    parts or people.
+    """
+    import numpy as np
+
+    from ..core.body import capsules, fixed_shapes
+    from ..sim.people import capsule_distances
+    from ..sim.runner import robot_model, start_configuration
+
+    model = robot_model(scenario)
+    state = model.compute(start_configuration(scenario, model))
+    fixed = fixed_shapes(model.shapes, state)
+    if not fixed.any() or not scenario.people.people:
+        return None
+    body = capsules(model.shapes, state)
+    index = np.flatnonzero(fixed)
+    body = type(body)(body.a[index], body.b[index], body.radii[index])
+    best = (math.inf, 0, 0, 0.0)
+    for t in np.arange(0.0, scenario.duration + 1e-9, step):
+        d = capsule_distances(body, scenario.people.capsules(float(t)))
+        k = int(np.argmin(d))
+        if d.flat[k] < best[0]:
+            best = (float(d.flat[k]), *np.unravel_index(k, d.shape), float(t))
+    return {'distance_m': best[0], 'robot_part': model.shapes[index[best[1]]].name,
+            'person_part': scenario.people.labels[best[2]], 'time_s': best[3]}
+
+
 def suite_files(paths: Sequence[str] | None = None) -> list[Path]:
     """The scenario files: each path a file or a folder of ``*.yaml`` (default the suite)."""
     out: list[Path] = []
@@ -186,6 +223,7 @@ def run_one(source: str, variant: str, duration: float | None = None,
     s = result.series
     ep = np.linalg.norm(s.e_p, axis=1)
     row = row_from_summary(result.summary, variant, Path(source).stem, approach_speed(base))
+    row['fixed_bound'] = fixed_part_bound(base)
     hit = np.isfinite(s.clearance) & (s.clearance <= 0.0)
     moving = np.nanmax(np.abs(s.velocity), axis=1) > MOVING
     dt = float(np.median(np.diff(s.t))) if len(s.t) > 1 else 0.0
@@ -256,6 +294,11 @@ def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
             why.append(f"clearance {clear:.3f} m < {CLAIM_CLEARANCE} m at "
                        f"{r['min_clearance_time_s']:.2f} s ({r['robot_part']} / "
                        f"{r['person_part']}; {seen})")
+            bound = r.get('fixed_bound')
+            if bound is not None and bound['distance_m'] < CLAIM_CLEARANCE:
+                why.append(f"no controller can: {bound['person_part']} passes "
+                           f"{bound['distance_m']:.3f} m from {bound['robot_part']}, which "
+                           f"no joint moves, at {bound['time_s']:.2f} s")
         if r['leave_time_s'] is not None:
             rec = r['time_to_recover_s']
             if rec is None:

@@ -9,6 +9,7 @@ import pytest
 
 from dia10_avoidance.core.body import (
     capsules,
+    fixed_shapes,
     point_segment_distance,
     sphere_layout,
     spheres_for_link,
@@ -70,3 +71,25 @@ def test_capsules_follow_the_links(robot):
     np.testing.assert_allclose(caps.a, a)
     np.testing.assert_allclose(caps.b, b)
     np.testing.assert_allclose(caps.radii, radii)
+
+
+def test_fixed_shapes_are_the_base_and_the_torso_column(robot):
+    """No controlled joint moves the DIA10's base, and the torso column lies on the torso
+    joint's axis (it turns in place): at random configurations those two are fixed and
+    every other shape has an end point that some joint moves; a step of every joint
+    leaves the fixed capsules where they were (a finite check of the Jacobian test)."""
+    rng = np.random.default_rng(7)
+    lo, hi = robot.theta_lower, robot.theta_upper
+    for _ in range(5):
+        q = robot.with_controlled(robot.neutral(), rng.uniform(lo, hi))
+        state = robot.compute(q)
+        fixed = fixed_shapes(robot.shapes, state)
+        assert [s.name for s, f in zip(robot.shapes, fixed, strict=True) if f] == [
+            'base_link_0', 'torso_link_b1_0']
+        moved = robot.compute(robot.with_controlled(q, robot.controlled(q) + 0.3),
+                              jacobians=False)
+        before, after = capsules(robot.shapes, state), capsules(robot.shapes, moved)
+        np.testing.assert_allclose(after.a[fixed], before.a[fixed], atol=1e-12)
+        np.testing.assert_allclose(after.b[fixed], before.b[fixed], atol=1e-12)
+        assert (np.linalg.norm(after.b[~fixed] - before.b[~fixed], axis=1)
+                + np.linalg.norm(after.a[~fixed] - before.a[~fixed], axis=1) > 1e-3).all()

@@ -187,6 +187,34 @@ def test_claims_fail_with_the_reason():
     assert 'never' in b['failures'][2]['why']
     assert ev.check_claims([_row('a', 'paper')])['a']['result'] == 'SKIPPED'
     assert ev.check_claims([_row('a', 'paper')])['b']['result'] == 'SKIPPED'
+    # a person passing a fixed part closer than the claim: the reason says no controller can
+    bound = {'distance_m': 0.078, 'robot_part': 'torso_link_b1_0',
+             'person_part': 'p/lower_arm_right', 'time_s': 5.8}
+    why = ev.check_claims([{**_row('e', 'paper_escape', 0.5, 0.078),
+                            'fixed_bound': bound}])['b']['failures'][0]['why']
+    assert 'no controller can' in why and '0.078 m from torso_link_b1_0' in why
+
+
+@pytest.mark.parametrize('stem', ['s01_front_0p3', 's13_hidden_behind_arm'])
+def test_fixed_part_bound(stem):
+    """The people of s13 reach past the torso column (it turns in place, no joint moves it
+    away): the bound is their forearm's least distance from it, checked against the
+    capsule distance at that moment; in s01 nobody comes near it."""
+    s = load_scenario(ROOT / 'scenarios' / 'suite' / f'{stem}.yaml')
+    bound = ev.fixed_part_bound(s)
+    model = robot_model(s)
+    robot = capsules(model.shapes, model.compute(start_configuration(s, model),
+                                                 jacobians=False))
+    d = capsule_distances(robot, s.people.capsules(bound['time_s']))
+    i = [sh.name for sh in model.shapes].index(bound['robot_part'])
+    j = s.people.labels.index(bound['person_part'])
+    assert d[i, j] == pytest.approx(bound['distance_m'], abs=1e-9)
+    assert bound['robot_part'] == 'torso_link_b1_0'
+    if stem == 's13_hidden_behind_arm':
+        assert 0.05 < bound['distance_m'] < ev.CLAIM_CLEARANCE
+        assert bound['person_part'] == 'technician/lower_arm_right'
+    else:
+        assert bound['distance_m'] > 0.5
 
 
 def test_table_cells():
