@@ -143,6 +143,11 @@ cloud_filter:
     max_points: 4000             # cap; the points nearest to the body are kept
     joint_state_tolerance: 0.05  # s, pose at the cloud's stamp or the cloud is dropped
     joint_buffer_duration: 2.0   # s
+    # Occlusion shadows (core/occlusion.py): the space behind each obstacle point, seen from
+    # its camera, counts as occupied to this depth (0: off, as in the paper).
+    occlusion_depth: 0.0         # m (0.4: docs/perception.md; one camera only)
+    occlusion_step: 0.04         # m between shadow points along the ray
+    # viewpoints: [2.25, 0.0, 0.96]   # m, each cloud_topics camera's camera_position
     fusion_max_age: 0.1          # s, other cameras' clouds fused when this fresh
     diagnostics_period: 1.0      # s
 

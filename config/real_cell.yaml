@@ -14,7 +14,8 @@
 #  1. the driver's topics in bringup.remaps (openni2: /camera/depth/image_raw and
 #     /camera/depth/camera_info, 16UC1 mm; freenect: /depth/image_raw, /depth/camera_info);
 #  2. the Kinect pose measured in your cell: depth_ingest.camera_position / camera_rpy
-#     (or camera_quaternion), the optical frame in base_link (eq. 24);
+#     (or camera_quaternion), the optical frame in base_link (eq. 24) (and the same
+#     position in cloud_filter.viewpoints if you turn the occlusion shadows on);
 #  3. hsc_bridge.local_address (this PC's address on the robot network) and
 #     robot_address / robot_port (the NX100); packets from any other endpoint are rejected;
 #  4. the HMAC key: key_file (a file readable only by you, >= 16 bytes) or key_env (an
@@ -53,6 +54,12 @@ cloud_filter:
     padding: 0.05                # m: more than the Kinect's noise at the arm's depth
     influence_range: 0.6
     voxel_size: 0.02
+    # Occlusion shadows (core/occlusion.py, docs/perception.md): what hides behind a seen
+    # point, up to 0.4 m along the Kinect's ray, counts as occupied. Off here: with SSM on
+    # (below) the evasive stop then takes the arm farther and the task resumes seconds
+    # later; for a cell that runs the avoidance without SSM, set (one camera only):
+    # occlusion_depth: 0.4         # m
+    # viewpoints: [2.25, 0.0, 0.96]  # 2. m, = depth_ingest.camera_position (keep them equal)
 
 controller:
   ros__parameters:

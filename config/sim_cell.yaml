@@ -56,6 +56,7 @@ cloud_filter:
     padding: 0.05
     influence_range: 0.6         # m
     voxel_size: 0.02             # m
+    # occlusion shadows (docs/perception.md): off with SSM on, as in real_cell.yaml
 
 controller:
   ros__parameters:

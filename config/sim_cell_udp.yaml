@@ -64,6 +64,7 @@ cloud_filter:
     padding: 0.05                # m, as sim_cell.yaml (Kinect noise on the arm)
     influence_range: 0.6
     voxel_size: 0.02
+    # occlusion shadows (docs/perception.md): off with SSM on, as in real_cell.yaml
 
 controller:
   ros__parameters:

@@ -286,25 +286,51 @@ class BodyFilter:
         b = points(self._shape_joints, self._shape_b)
         return BodyGeometry('capsules', a, b, self._capsule_radii)
 
-    def apply(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
-        """Filter a cloud (k x 3, base frame) against the body at its stamp.
+    def inside(self, points: np.ndarray, geometry: BodyGeometry) -> np.ndarray:
+        """Which of the points (k x 3, base frame) are inside the padded body (Step 6),
+        bool (k,), by the compiled kernels or the reference."""
+        pts = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
+        if pts.shape[0] == 0:
+            return np.zeros(0, dtype=bool)
+        if not self.kernel:
+            return geometry.classify(pts, 0.0)[0]
+        lo, hi = geometry.bounds()
+        centre = 0.5 * (lo + hi)
+        cls = np.empty(pts.shape[0], dtype=np.int8)
+        eta = np.empty(pts.shape[0], dtype=np.float32)
+        radii = geometry.radii.astype(np.float32)
+        a = (geometry.a - centre).astype(np.float32)
+        if geometry.method == 'spheres':
+            kernels.classify_spheres(pts, centre.astype(np.float32), a, radii, 0.0, cls, eta)
+        else:
+            ab = (geometry.b - geometry.a).astype(np.float32)
+            kernels.classify_capsules(pts, centre.astype(np.float32), a, ab, radii, 0.0, cls,
+                                      eta)
+        return cls == kernels.BODY
+
+    def apply(self, points: np.ndarray, geometry: BodyGeometry,
+              reach: float | None = None) -> FilterResult:
+        """Filter a cloud (k x 3, base frame) against the body at its stamp; ``reach``
+        replaces the range of influence for this call (core/occlusion.py widens it).
 
         The points must be finite for the reference; the compiled path ignores (does not
         count) a point with a NaN or infinite coordinate, as if it had been removed first
         (``cloud_to_xyz(..., finite=False)`` leaves that to it)."""
         if self.kernel:
-            return self._apply_kernel(points, geometry)
-        return self.apply_reference(points, geometry)
+            return self._apply_kernel(points, geometry, reach)
+        return self.apply_reference(points, geometry, reach)
 
-    def _apply_kernel(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
+    def _apply_kernel(self, points: np.ndarray, geometry: BodyGeometry,
+                      reach: float | None = None) -> FilterResult:
         """:meth:`apply` by the compiled kernels (perception_kernels)."""
+        reach = self.influence_range if reach is None else float(reach)
         pts = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
         if not pts.dtype.isnative or not pts.flags.aligned:
             pts = pts.astype(np.float32)
         n = pts.shape[0]
         if n == 0:
             return FilterResult(pts, np.zeros(0), FilterCounts(0, 0, 0, 0, 0, 0))
-        lo, hi = geometry.bounds(self.influence_range)
+        lo, hi = geometry.bounds(reach)
         size = self.grid.size if self.grid is not None else 0.0
         if self._work[2].size < 3 * n:  # grown in steps of 64 k points
             self._work = kernels.work_areas(-(-n // 65536) * 65536)
@@ -319,11 +345,11 @@ class BodyFilter:
         a = (geometry.a - centre).astype(np.float32)
         if geometry.method == 'spheres':
             kernels.classify_spheres(reps, centre.astype(np.float32), a, radii,
-                                     self.influence_range, cls, eta)
+                                     reach, cls, eta)
         else:
             ab = (geometry.b - geometry.a).astype(np.float32)
             kernels.classify_capsules(reps, centre.astype(np.float32), a, ab, radii,
-                                      self.influence_range, cls, eta)
+                                      reach, cls, eta)
         keep = (cls == kernels.NEAR).nonzero()[0]
         eta = eta[keep].astype(np.float64)
         capped = 0
@@ -337,14 +363,16 @@ class BodyFilter:
                                   kept=int(counts[keep].sum()), points_out=int(keep.size))
         return FilterResult(reps[keep], eta, counts_out)
 
-    def apply_reference(self, points: np.ndarray, geometry: BodyGeometry) -> FilterResult:
+    def apply_reference(self, points: np.ndarray, geometry: BodyGeometry,
+                        reach: float | None = None) -> FilterResult:
         """:meth:`apply` in numpy and OpenCV (the reference of the compiled kernels)."""
+        reach = self.influence_range if reach is None else float(reach)
         pts = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
         n = pts.shape[0]
         if n == 0:
             empty = np.zeros(0)
             return FilterResult(pts, empty, FilterCounts(0, 0, 0, 0, 0, 0))
-        lo, hi = geometry.bounds(self.influence_range)
+        lo, hi = geometry.bounds(reach)
         # lo <= p <= hi on every axis, in float32 (NaN fails), on x, y, z rows (OpenCV's
         # transpose beats numpy's copy of a transposed view)
         cols = cv2.transpose(pts)
@@ -365,9 +393,9 @@ class BodyFilter:
         else:
             counts = np.ones(idx.size, dtype=np.intp)
         if geometry.method == 'spheres' and idx.size:
-            body, near, eta = geometry.classify_columns(cols, self.influence_range)
+            body, near, eta = geometry.classify_columns(cols, reach)
         else:
-            body, near, eta = geometry.classify(pts[idx], self.influence_range)
+            body, near, eta = geometry.classify(pts[idx], reach)
         far += int(counts[~body & ~near].sum())
         keep = near.nonzero()[0]
         capped = 0

@@ -111,8 +111,32 @@ class CloudFilterConfig:
         'with none is dropped', low=0.0, high=1.0, unit='s')
     joint_buffer_duration: float = param(2.0, 'how long joint states are kept', low=0.1,
                                          high=60.0, unit='s')
+    occlusion_depth: float = param(
+        0.0, 'the space behind every obstacle point, seen from its camera, counts as '
+        'occupied to this depth (shadow points, core/occlusion.py; 0: off, the paper)',
+        low=0.0, high=2.0, unit='m')
+    occlusion_step: float = param(0.04, 'spacing of the shadow points along the ray',
+                                  low=0.005, high=0.5, unit='m')
+    viewpoints: tuple[float, ...] = param(
+        (), 'optical centre of the camera of each cloud_topics entry, x y z each (base '
+        'frame; as its depth_ingest camera_position); needed when occlusion_depth > 0',
+        low=-50.0, high=50.0, unit='m')
     fusion_max_age: float = param(
         0.1, 'with several cloud_topics, the newest cloud of every other input is fused in '
         'when at most this much older', low=0.0, high=5.0, unit='s')
     diagnostics_period: float = param(1.0, 'period of the /diagnostics status', low=0.1,
                                       high=60.0, unit='s')
+
+    def validate(self) -> None:
+        if self.occlusion_depth > 0.0 and len(self.cloud_topics) > 1:
+            raise ConfigError('occlusion_depth', self.occlusion_depth,
+                              '0 with several cloud_topics: occlusion shadows are for a '
+                              'single camera (each camera would shadow what the others see '
+                              'free; core/occlusion.py)')
+        # empty is allowed here: the scenario runner takes its cameras' poses; the
+        # cloud_filter node refuses to start with occlusion_depth > 0 and no viewpoints
+        if self.viewpoints and len(self.viewpoints) != 3 * len(self.cloud_topics):
+            raise ConfigError('viewpoints', list(self.viewpoints),
+                              f'x y z of the optical centre of each of the '
+                              f'{len(self.cloud_topics)} cloud_topics cameras '
+                              f'({3 * len(self.cloud_topics)} numbers, base frame, m)')

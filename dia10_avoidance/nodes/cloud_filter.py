@@ -12,6 +12,8 @@ cloud is dropped and counted):
 2. range of influence: points farther than ``influence_range`` from the padded body are
    dropped;
 3. voxel-grid downsampling (``voxel_size``) and a cap (``max_points``, nearest kept).
+4. with ``occlusion_depth`` > 0, the kept points cast occlusion shadows along the rays of
+   their camera (``viewpoints``, core/occlusion.py O1-O2), filtered with them again.
 
 Publishes the obstacle points (PointCloud2 x y z float32, base frame, the source image's
 stamp) on ``points_topic``. With several inputs, each cloud is fused with the newest
@@ -44,6 +46,8 @@ from ..core.config import urdf_xml
 from ..core.frame_counters import FrameCounters
 from ..core.joint_buffer import NS, JointBuffer
 from ..core.kinematics import RobotModel
+from ..core.occlusion import filter_with_shadows
+from ..core.params import ConfigError
 from ..core.perception_config import CloudFilterConfig
 from . import _blas_threads
 from ._fastdds import keep_large_buffers, large_data_env
@@ -77,6 +81,13 @@ class CloudFilter(Node):
                                             robot_cfg.tool_frame, robot_cfg.base_frame)
         self.filter = BodyFilter(model, cfg.method, robot_cfg.sphere_spacing, cfg.padding,
                                  cfg.influence_range, cfg.voxel_size, cfg.max_points)
+        if cfg.occlusion_depth > 0.0 and not cfg.viewpoints:
+            raise ConfigError('cloud_filter.viewpoints', [],
+                              'x y z of the optical centre of each of the '
+                              f'{len(cfg.cloud_topics)} cloud_topics cameras (base frame, m: '
+                              'its depth_ingest camera_position) when occlusion_depth > 0')
+        # occlusion shadows (core/occlusion.py): one optical centre per input
+        self.viewpoints = np.array(cfg.viewpoints, dtype=float).reshape(-1, 3)
         self.picker = JointPicker(robot_cfg.joints)
         self.q_index = model.joint_index(robot_cfg.joints)
         self.q_template = model.neutral()  # URDF joints not in robot.joints stay at zero
@@ -111,7 +122,9 @@ class CloudFilter(Node):
             f'{inputs} -> {self.resolve_topic_name(cfg.points_topic)}: {cfg.method} '
             f'({len(self.filter.geometry(model.neutral()))} elements), padding '
             f'{cfg.padding:g} m, influence {cfg.influence_range:g} m, voxel '
-            f'{cfg.voxel_size:g} m, cap {cfg.max_points}; BLAS {blas}')
+            f'{cfg.voxel_size:g} m, cap {cfg.max_points}'
+            + (f', occlusion shadows {cfg.occlusion_depth:g} m' if cfg.occlusion_depth > 0.0
+               else '') + f'; BLAS {blas}')
 
     # inputs -------------------------------------------------------------------------------
     def _on_joints(self, msg: JointState) -> None:
@@ -177,7 +190,11 @@ class CloudFilter(Node):
                        f'{self.cfg.joint_state_tolerance:g} s of the cloud stamp ({age})')
             return
         geometry = self.filter.geometry(found.q)
-        result = self.filter.apply(points, geometry)
+        if self.cfg.occlusion_depth > 0.0:
+            result = filter_with_shadows(self.filter, points, geometry, self.viewpoints[source],
+                                         self.cfg.occlusion_depth, self.cfg.occlusion_step)
+        else:
+            result = self.filter.apply(points, geometry)
         out = result.points
         if self.fusion.sources > 1:
             others = self.fusion.update(source, stamp, out)

@@ -49,6 +49,8 @@ from ..core.depth_projection import DepthProjector, depth_image
 from ..core.joint_integrator import DriveLimits, JointIntegrator
 from ..core.kinematics import RobotModel, quaternion_to_matrix, rotation_error
 from ..core.obstacles import ObstacleSet
+from ..core.occlusion import filter_with_shadows
+from ..core.params import ConfigError
 from .depth_render import Capsule, robot_primitives
 from .people import capsule_distances
 from .scenario import CameraSpec, Scenario
@@ -205,6 +207,13 @@ class ScenarioRunner:
         self.rngs = [np.random.default_rng(s) for s in seeds]
         cf = scenario.section('cloud_filter')
         self.fusion = CloudFusion(len(self.cameras), round(cf.fusion_max_age * 1e9))
+        # occlusion shadows (core/occlusion.py): the viewpoints are the cameras' poses, the
+        # extrinsics depth_ingest is given (cloud_filter.viewpoints in a live cell)
+        self.occlusion_depth, self.occlusion_step = cf.occlusion_depth, cf.occlusion_step
+        if self.occlusion_depth > 0.0 and len(self.cameras) > 1:
+            raise ConfigError('cloud_filter.occlusion_depth', self.occlusion_depth,
+                              f'0 with {len(self.cameras)} cameras: occlusion shadows are for '
+                              'a single camera (as cloud_filter allows them)')
         self.static = scenario.static_primitives()
         self.people = scenario.people
         self._static_depth = [r.render(self.static) for r in self.renderers]
@@ -231,7 +240,12 @@ class ScenarioRunner:
                             2 * raw.shape[1])
         points = self.projectors[index].project(image)
         geometry = self.filter.geometry(q)
-        out = self.filter.apply(points, geometry).points
+        if self.occlusion_depth > 0.0:  # as cloud_filter: shadows from this camera's centre
+            out = filter_with_shadows(self.filter, points, geometry,
+                                      self.projectors[index].extrinsics.position,
+                                      self.occlusion_depth, self.occlusion_step).points
+        else:
+            out = self.filter.apply(points, geometry).points
         if self.fusion.sources > 1:
             others = self.fusion.update(index, round(t_c * 1e9), out)
             if others:

@@ -41,6 +41,7 @@ from ..core.body_filter import BodyFilter
 from ..core.config import load_profile, urdf_xml
 from ..core.depth_projection import DepthProjector, Extrinsics, depth_image
 from ..core.kinematics import RobotModel, rpy_to_matrix
+from ..core.occlusion import filter_with_shadows
 from ..core.resources import resolve
 from ..core.robot_config import DIA10_JOINTS
 from ..nodes import _blas_threads
@@ -92,10 +93,16 @@ class Pipeline:
                                  cf.influence_range, cf.voxel_size, cf.max_points)
         self.width, self.height = camera.model.width, camera.model.height
         self.out = self.projector.output_buffer()  # as depth_ingest: one output buffer
+        # occlusion shadows as cloud_filter casts them (the camera's own centre)
+        self.shadows = (cf.occlusion_depth, cf.occlusion_step, ext.position)
 
     def __call__(self, buffer: bytes, q: np.ndarray):
         depth = depth_image(buffer, '16UC1', self.width, self.height, 2 * self.width)
         points = self.projector.project(depth, self.out)
+        depth_m, step, viewpoint = self.shadows
+        if depth_m > 0.0:
+            return points, filter_with_shadows(self.filter, points, self.filter.geometry(q),
+                                               viewpoint, depth_m, step)
         return points, self.filter.apply(points, self.filter.geometry(q))
 
 

@@ -33,6 +33,20 @@ def test_every_profile_in_config_loads():
         load_profile(path)
 
 
+def test_the_occlusion_block_of_real_cell_is_valid_when_uncommented(tmp_path):
+    """config/real_cell.yaml carries the occlusion shadows commented out (off with SSM on);
+    uncommented they load, with the viewpoint at the Kinect's camera_position."""
+    text = (ROOT / 'config' / 'real_cell.yaml').read_text()
+    for key in ('occlusion_depth', 'viewpoints'):
+        assert f'    # {key}: ' in text
+        text = text.replace(f'    # {key}: ', f'    {key}: ')
+    (tmp_path / 'real_cell.yaml').write_text(text)
+    p = load_profile(tmp_path / 'real_cell.yaml')
+    assert p['cloud_filter'].occlusion_depth == 0.4
+    assert p['cloud_filter'].viewpoints == p['depth_ingest'].camera_position
+    assert load_profile(ROOT / 'config' / 'real_cell.yaml')['cloud_filter'].occlusion_depth == 0
+
+
 def test_every_section_has_a_schema_in_the_shipped_profile():
     raw = yaml.safe_load(PROFILE.read_text())
     assert set(SECTIONS) <= {k.lstrip('/') for k in raw}

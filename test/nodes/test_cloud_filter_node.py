@@ -249,3 +249,45 @@ def test_bad_clouds_and_joint_states_are_dropped_reported_and_fusion_works(ros, 
                         2 * (min(s.radius for s in robot.shapes) + pad))
     assert proc.alive()
     assert 'dropped a cloud' in proc.output()
+
+
+def test_occlusion_shadows_from_each_cameras_viewpoint(ros, robot):
+    """occlusion_depth > 0 (core/occlusion.py): one point 0.3 m in front of the tool, seen
+    by the Kinect, comes out with its shadow (0.04 m apart along the ray away from the
+    camera, up to the padded body, none of it inside); without
+    viewpoints the node refuses to start and names the parameter."""
+    bad = ros.profile({'cloud_filter': {'occlusion_depth': 0.4}})
+    refused = ros.start('cloud_filter', params_file=bad)
+    assert refused.wait(timeout=60.0) == 2
+    assert "'cloud_filter.viewpoints'" in refused.output()
+
+    kinect = np.array([2.25, 0.0, 0.96])
+    profile = ros.profile({'cloud_filter': {
+        'occlusion_depth': 0.4, 'occlusion_step': 0.04, 'viewpoints': kinect.tolist(),
+        'padding': PADDING}})
+    out = ros.subscribe(PointCloud2, 'obstacles/points')
+    pub = ros.publisher(PointCloud2, 'obstacles/cloud_raw')
+    joints_pub = ros.publisher(JointState, 'joint_states')
+    ros.start('cloud_filter', params_file=profile)
+    clock = ros.node.get_clock()
+    q = robot.neutral()
+    q[robot.joint_index(DIA10_JOINTS)] = DIA10_START
+    tool = robot.compute(q, jacobians=False).tool_position
+    u = (tool - kinect) / np.linalg.norm(tool - kinect)
+    seen = (tool - 0.3 * u).reshape(1, 3)
+    ros.node.create_timer(0.02, lambda: joints_pub.publish(
+        joint_state(DIA10_JOINTS, DIA10_START, clock.now().to_msg())))
+
+    def publish() -> None:
+        pub.publish(xyz_to_cloud(seen, 'base_link', clock.now().to_msg()))
+
+    msg = _until(publish, out, lambda m: m.width > 1, 'shadowed points', timeout=60.0)
+    got = cloud_to_xyz(msg).astype(float)
+    along = (got - seen) @ u
+    assert np.abs(got - seen - along[:, None] * u).max() < 0.011  # on the ray (2 cm voxels)
+    assert along.min() > -0.011 and along.max() < 0.4 + 0.011
+    assert got.shape[0] >= 4 and along.max() > 0.1
+    assert np.all(_body_distance(robot, q, got) > PADDING - 1e-6)
+    # the shadow stops where it enters the padded body (its next point would be inside)
+    after = seen + (along.max() + 0.04) * u
+    assert _body_distance(robot, q, after)[0] <= PADDING
