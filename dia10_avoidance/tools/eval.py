@@ -11,8 +11,10 @@ under each variant, applied as scenario overrides of the controller section:
   paper         the paper's law: link and end-effector repulsion (eq. 14-22), nothing else
   paper_escape  paper + the escape law (controller.escape) + the yielding reference
                 (controller.ee_yield, the tool actually gives way, also for the arm's
-                links: ee_yield.links, Y3)
-  full          paper_escape + speed and separation monitoring (controller.ssm)
+                links: ee_yield.links, Y3) + occlusion shadows with one camera
+                (cloud_filter.occlusion_depth, core/occlusion.py)
+  full          paper_escape + speed and separation monitoring (controller.ssm), without
+                the shadows (as config/real_cell.yaml)
 
 The runs go through a process pool (``--jobs``, default 2; each run takes about real time).
 It prints a table (per scenario and variant: contact and for how long, the minimum
@@ -68,16 +70,29 @@ VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {
     'full': (True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True,
                     'ee_yield.links': True, 'obstacles.min_points': 5}),
 }
+# What each variant sets in the cloud_filter section (core/perception_config.py): occlusion
+# shadows (core/occlusion.py, docs/perception.md) for paper_escape, in the scenarios with
+# one camera (cloud_filter allows them only with one). Not for full: with speed and
+# separation monitoring the separation includes the shadows, the evasive stop takes the
+# arm farther and the task came back 5.7-8.8 s after the people left instead of 0.0-0.5 s
+# (s01, s09, s10; s12 not by the end), and SSM's intrusion distance C is the standard's
+# allowance for what reaches in unseen; full is what config/real_cell.yaml ships.
+PERCEPTION: dict[str, dict[str, Any]] = {
+    'paper_escape': {'occlusion_depth': 0.4},
+}
 # Parameter values tuned for the suite, per variant (controller keys, dotted). Each entry
 # says why (docs/evaluation.md, 'Tuning'); the core laws are never changed here.
 TUNING: dict[str, dict[str, Any]] = {
-    # The shipped o_max = 0.1 m dates from Experiment 2 stalling at a joint limit with 0.15
-    # and 0.3 m; with the links' drive (Y3) and obstacles.min_points, Experiment 2 and s12
-    # finish with 0.3 m, and the tool keeps about twice the clearance from a hand reaching
-    # for it (s01, s02: 0.065 -> 0.12 m). The profiles keep 0.1 m until a live cell has run
-    # with 0.3 m.
-    'paper_escape': {'ee_yield.max_offset': 0.3},
-    'full': {'ee_yield.max_offset': 0.3},
+    # o_max 0.4 m (the profiles ship 0.1 m, which dates from Experiment 2 stalling at a
+    # joint limit with 0.15 and 0.3 m, before the links' drive and min_points; it finishes
+    # with 0.4 m under paper_escape): with the occlusion shadows the offset sat at 0.3 m while a person stood
+    # close, and s01 and s12 kept 0.147 and 0.097 m; with 0.4 m, 0.176 and 0.208 m.
+    # link_speed V of Y3 0.7 m/s (the profiles ship 0.35): the links back away twice as fast
+    # from a hand; before the shadows the least clearance grew by 6-15 mm in s01-s05, s08,
+    # s10, s13 and contact went in s06; full changed by 2 mm at most. The runs are in
+    # docs/evaluation.md ('Tuning'); the profiles keep theirs until a live cell has run these.
+    'paper_escape': {'ee_yield.max_offset': 0.4, 'ee_yield.link_speed': 0.7},
+    'full': {'ee_yield.max_offset': 0.4, 'ee_yield.link_speed': 0.7},
 }
 
 CLAIM_CLEARANCE = 0.15  # m, claim (b)
@@ -127,6 +142,9 @@ def apply_variant(scenario: Scenario, name: str, duration: float | None = None,
     controller = flatten_mapping(dict(overrides.get('controller') or {}))
     controller.update(keys)
     overrides['controller'] = controller
+    if PERCEPTION.get(name) and len(scenario.cameras) == 1:  # shadows: one camera only
+        overrides['cloud_filter'] = {**dict(overrides.get('cloud_filter') or {}),
+                                     **PERCEPTION[name]}
     changes: dict[str, Any] = {'avoidance': avoidance, 'overrides': overrides}
     if duration is not None:
         changes['duration'] = duration

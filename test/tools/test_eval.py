@@ -13,7 +13,7 @@ import pytest
 from dia10_avoidance.core.body import capsules
 from dia10_avoidance.core.params import ConfigError
 from dia10_avoidance.sim.people import capsule_distances
-from dia10_avoidance.sim.runner import robot_model, start_configuration
+from dia10_avoidance.sim.runner import ScenarioRunner, robot_model, start_configuration
 from dia10_avoidance.sim.scenario import load_scenario, scenario_from_dict
 from dia10_avoidance.tools import eval as ev
 
@@ -143,6 +143,22 @@ def test_variants_reach_the_controller_config():
                     obj = getattr(obj, part)
                 assert obj is value, (name, key)
     assert ev.apply_variant(base, 'paper', duration=1.5).duration == 1.5
+
+
+def test_occlusion_shadows_for_paper_escape_with_one_camera():
+    """paper_escape casts occlusion shadows (cloud_filter.occlusion_depth) in the
+    one-camera scenarios; no other variant (full: as config/real_cell.yaml, SSM without
+    shadows), not s14 (two cameras), whose runner refuses them as cloud_filter does."""
+    one = load_scenario(ROOT / 'scenarios' / 'suite' / 's01_front_0p3.yaml')
+    two = load_scenario(ROOT / 'scenarios' / 'suite' / 's14_two_cameras.yaml')
+    for name in ev.VARIANT_NAMES:
+        depth = ev.apply_variant(one, name).section('cloud_filter').occlusion_depth
+        assert depth == (0.4 if name == 'paper_escape' else 0.0), name
+        assert ev.apply_variant(two, name).section('cloud_filter').occlusion_depth == 0.0
+    forced = scenario_from_dict({**two.document, 'overrides': {
+        'cloud_filter': {'occlusion_depth': 0.4}}}, str(SUITE[-1]))
+    with pytest.raises(ConfigError, match='occlusion_depth'):
+        ScenarioRunner(forced)
 
 
 # claims -------------------------------------------------------------------------------------
