@@ -85,8 +85,9 @@ PERCEPTION: dict[str, dict[str, Any]] = {
 TUNING: dict[str, dict[str, Any]] = {
     # o_max 0.4 m (the profiles ship 0.1 m, which dates from Experiment 2 stalling at a
     # joint limit with 0.15 and 0.3 m, before the links' drive and min_points; it finishes
-    # with 0.4 m under paper_escape): with the occlusion shadows the offset sat at 0.3 m while a person stood
-    # close, and s01 and s12 kept 0.147 and 0.097 m; with 0.4 m, 0.176 and 0.208 m.
+    # with 0.4 m under paper_escape): with the occlusion shadows the offset sat at 0.3 m
+    # while a person stood close, and s01 and s12 kept 0.147 and 0.097 m; with 0.4 m, 0.176
+    # and 0.208 m.
     # link_speed V of Y3 0.7 m/s (the profiles ship 0.35): the links back away twice as fast
     # from a hand; before the shadows the least clearance grew by 6-15 mm in s01-s05, s08,
     # s10, s13 and contact went in s06; full changed by 2 mm at most. The runs are in
