@@ -106,6 +106,9 @@ def test_profiles_that_cannot_start_stop_before_anything_runs(tmp_path):
          "'bringup.shutdown_timeout' = 0.1"),
         ({'mock_robot': {'rate_hz': 1.0}}, "'mock_robot.rate_hz' = 1.0"),
         ({}, 'a bringup section'),
+        ({'bringup': {'nodes': ['mock_robot']},
+          'cloud_filter': {'occlusion_depth': 0.4, 'viewpoints': [2.0, 0.0, 0.96]}},
+         "'cloud_filter.viewpoints' = [2.0, 0.0, 0.96]: depth_ingest.camera_position"),
     ]
     for k, (sections, fragment) in enumerate(cases):
         result = run_cli(write_profile(tmp_path, sections, f'p{k}'))
