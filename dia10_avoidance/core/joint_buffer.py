@@ -49,8 +49,11 @@ class JointBuffer:
         self.tolerance_ns = int(tolerance * NS)
         self.reset_after_ns = int(reset_after * NS)
         self.capacity = int(capacity)
-        self._stamps = np.zeros(2 * self.capacity, dtype=np.int64)
-        self._q = np.zeros((2 * self.capacity, self.nq), dtype=np.float64)
+        # written through (np.full, not np.zeros): resident from the start, so the process
+        # does not grow page by page as the ring first fills (1 MB for 15 joints, 82 s at
+        # 100 Hz), which looks like a leak to a memory monitor
+        self._stamps = np.full(2 * self.capacity, 0, dtype=np.int64)
+        self._q = np.full((2 * self.capacity, self.nq), 0.0, dtype=np.float64)
         self._start = 0
         self._end = 0
         self.out_of_order = 0

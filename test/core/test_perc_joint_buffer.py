@@ -71,3 +71,20 @@ def test_old_samples_are_forgotten_and_memory_is_bounded():
     np.testing.assert_allclose(buffer.lookup(9999 * 2 * MS).q, 9999.0)
     with pytest.raises(ValueError):
         buffer.push(10**12, np.zeros(2))
+
+
+def test_the_ring_is_resident_from_the_start():
+    """The ring's 1 MB (15 joints) is written at construction: filling it does not grow the
+    process page by page (with np.zeros it grew ~1 MB over the first 8192 samples, 82 s of
+    joint states at 100 Hz: cloud_filter's 'memory creep')."""
+    def rss_kb() -> int:
+        with open('/proc/self/status') as f:
+            return next(int(line.split()[1]) for line in f if line.startswith('VmRSS'))
+
+    buf = JointBuffer(15, duration=2.0)
+    q = np.zeros(15)
+    buf.push(0, q)
+    before = rss_kb()
+    for k in range(1, 2 * buf.capacity - 1):
+        buf.push(k * 10_000_000, q)  # 100 Hz
+    assert rss_kb() - before < 400
