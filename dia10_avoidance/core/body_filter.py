@@ -294,19 +294,27 @@ class BodyFilter:
             return np.zeros(0, dtype=bool)
         if not self.kernel:
             return geometry.classify(pts, 0.0)[0]
+        return self._classify_kernel(pts, geometry, 0.0)[0] == kernels.BODY
+
+    @staticmethod
+    def _classify_kernel(points: np.ndarray, geometry: BodyGeometry,
+                         reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """(class BODY / NEAR / FAR, eta') of float32 ``points`` by classify_spheres or
+        classify_capsules, in coordinates centred on the body."""
         lo, hi = geometry.bounds()
         centre = 0.5 * (lo + hi)
-        cls = np.empty(pts.shape[0], dtype=np.int8)
-        eta = np.empty(pts.shape[0], dtype=np.float32)
+        cls = np.empty(points.shape[0], dtype=np.int8)
+        eta = np.empty(points.shape[0], dtype=np.float32)
         radii = geometry.radii.astype(np.float32)
         a = (geometry.a - centre).astype(np.float32)
         if geometry.method == 'spheres':
-            kernels.classify_spheres(pts, centre.astype(np.float32), a, radii, 0.0, cls, eta)
+            kernels.classify_spheres(points, centre.astype(np.float32), a, radii, reach, cls,
+                                     eta)
         else:
             ab = (geometry.b - geometry.a).astype(np.float32)
-            kernels.classify_capsules(pts, centre.astype(np.float32), a, ab, radii, 0.0, cls,
-                                      eta)
-        return cls == kernels.BODY
+            kernels.classify_capsules(points, centre.astype(np.float32), a, ab, radii, reach,
+                                      cls, eta)
+        return cls, eta
 
     def apply(self, points: np.ndarray, geometry: BodyGeometry,
               reach: float | None = None) -> FilterResult:
@@ -336,20 +344,8 @@ class BodyFilter:
             self._work = kernels.work_areas(-(-n // 65536) * 65536)
         rep, counts, inside, bad = kernels.crop_and_group(
             pts, lo.astype(np.float32), hi.astype(np.float32), size, self._table, *self._work)
-        lo, hi = geometry.bounds()
-        centre = 0.5 * (lo + hi)
         reps = pts[rep]  # the cells' representatives (a few thousand points)
-        cls = np.empty(rep.size, dtype=np.int8)
-        eta = np.empty(rep.size, dtype=np.float32)
-        radii = geometry.radii.astype(np.float32)
-        a = (geometry.a - centre).astype(np.float32)
-        if geometry.method == 'spheres':
-            kernels.classify_spheres(reps, centre.astype(np.float32), a, radii,
-                                     reach, cls, eta)
-        else:
-            ab = (geometry.b - geometry.a).astype(np.float32)
-            kernels.classify_capsules(reps, centre.astype(np.float32), a, ab, radii,
-                                      reach, cls, eta)
+        cls, eta = self._classify_kernel(reps, geometry, reach)
         keep = (cls == kernels.NEAR).nonzero()[0]
         eta = eta[keep].astype(np.float64)
         capped = 0

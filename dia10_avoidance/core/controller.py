@@ -180,7 +180,8 @@ class ReactiveController:
                            cfg.singularity.damping, np.zeros(6), zero, zero)
             if cfg.ee_yield.enabled and cfg.ee_yield.links:
                 link_yield(frame, np.zeros(1, dtype=np.int64), frame.centres[:1] + 0.1,
-                           np.ones(1), self._weights, theta, 0.35, 0.6, 9.0, 0.05)
+                           np.ones(1), self._weights, theta, cfg.ee_yield.link_speed,
+                           cfg.link_eta_lim, cfg.ee_b, cfg.singularity.damping)
         # Obstacle velocities for the escape law and the monitor: the tracker is touched
         # only by observe() (the cloud thread); step() reads the frozen ObstacleMotion.
         self.tracker = (ObstacleTracker(cfg.tracking)

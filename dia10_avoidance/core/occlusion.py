@@ -35,13 +35,18 @@ import numpy as np
 from .body_filter import BodyFilter, BodyGeometry, FilterCounts, FilterResult
 
 
+def shadow_count(depth: float, step: float) -> int:
+    """floor(Delta / delta) of (O2): the shadow points per obstacle point (0 when off)."""
+    return int(np.floor(depth / step + 1e-9)) if depth > 0.0 and step > 0.0 else 0
+
+
 def cast_shadows(points: np.ndarray, viewpoint: np.ndarray, depth: float,
                  step: float) -> np.ndarray:
     """The shadow points S(p) of (O2) of every point (k x 3, base frame, m) seen from
     ``viewpoint`` (3,): floor(depth / step) points per point, float32, k-major (the shadow of
     point i is rows i m .. i m + m - 1). No shadow for a point at the viewpoint itself."""
     pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
-    count = int(np.floor(depth / step + 1e-9)) if depth > 0.0 and step > 0.0 else 0
+    count = shadow_count(depth, step)
     if count == 0 or pts.shape[0] == 0:
         return np.zeros((0, 3), dtype=np.float32)
     ray = pts - np.asarray(viewpoint, dtype=np.float32).reshape(1, 3)
@@ -65,9 +70,9 @@ def filter_with_shadows(body_filter: BodyFilter, points: np.ndarray, geometry: B
     first = body_filter.apply(points, geometry, reach=body_filter.influence_range + depth)
     shadows = cast_shadows(first.points, viewpoint, depth, step)
     if shadows.shape[0]:  # (O3): a shadow ends where its ray enters the padded body
-        per_ray = int(np.floor(depth / step + 1e-9))
         blocked = np.logical_or.accumulate(
-            body_filter.inside(shadows, geometry).reshape(-1, per_ray), axis=1)
+            body_filter.inside(shadows, geometry).reshape(-1, shadow_count(depth, step)),
+            axis=1)
         shadows = shadows[~blocked.reshape(-1)]
     if shadows.shape[0] == 0:
         return body_filter.apply(first.points, geometry) if depth > 0.0 else first

@@ -29,6 +29,7 @@ import numpy as np
 from .compiled import AVAILABLE as KERNEL_AVAILABLE
 from .compiled import compiled
 from .control_points import ControlFrame
+from .ee_repulsion import repulsion_magnitude
 from .joint_weights import JointWeights
 from .pseudo_inverse import weight_arrays, weights_inv_sqrt_kernel
 
@@ -93,8 +94,8 @@ def link_yield_velocity(jacobian: np.ndarray, gradients: np.ndarray, eta: np.nda
     n = jacobian.shape[1]
     if gradients.shape[0] == 0:
         return np.zeros(3), np.zeros(n)
-    x = np.minimum((np.maximum(eta, 0.0) * (2.0 / reach) - 1.0) * slope, 50.0)
-    rhs = np.concatenate([speed / (1.0 + np.exp(x)), np.zeros(3)])
+    rhs = np.concatenate([repulsion_magnitude(np.maximum(eta, 0.0), speed, reach, slope),
+                          np.zeros(3)])  # eq. (19)'s profile
     rows = np.vstack([gradients, orientation_weight * jacobian[3:]])
     w_inv = 1.0 / weights
     aw = rows * w_inv[None, :]

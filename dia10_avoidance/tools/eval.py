@@ -242,7 +242,6 @@ def run_one(source: str, variant: str, duration: float | None = None,
     s = result.series
     ep = np.linalg.norm(s.e_p, axis=1)
     row = row_from_summary(result.summary, variant, Path(source).stem, approach_speed(base))
-    row['fixed_bound'] = fixed_part_bound(base)
     hit = np.isfinite(s.clearance) & (s.clearance <= 0.0)
     moving = np.nanmax(np.abs(s.velocity), axis=1) > MOVING
     dt = float(np.median(np.diff(s.t))) if len(s.t) > 1 else 0.0
@@ -481,6 +480,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'dia10-eval: a run failed: {exc}', file=sys.stderr)
         return 1
     rows = [r['row'] for r in results]
+    # once per scenario (its people and fixed parts are the same under every variant)
+    bounds = {Path(f).stem: fixed_part_bound(s) for f, s in scenarios.items()}
+    for row in rows:
+        row['fixed_bound'] = bounds[row['scenario']]
     claims = check_claims(rows)
     report: dict[str, Any] = {
         'date': datetime.datetime.now(datetime.UTC).isoformat(timespec='seconds'),

@@ -307,6 +307,10 @@ def test_eval_writes_table_json_runs_and_plots(tmp_path, capsys):
         assert r['time_to_recover_s'] == run['recovery']['time_to_recover_s']
         assert run['avoidance']['links'] is (r['variant'] == 'paper')
         assert r['approach_speed_m_s'] == 1.5
+        # the scenario's fixed-part bound, the same in every row (computed once)
+        assert r['fixed_bound'] == rows[0]['fixed_bound']
+        assert r['fixed_bound']['robot_part'] in ('base_link_0', 'torso_link_b1_0')
+        assert r['fixed_bound']['distance_m'] >= r['min_clearance_m'] - 1e-9
         # the person left before 2 s: the error 2 s later is measured, and agrees with
         # the recovery time
         assert r['leave_time_s'] is not None and r['leave_time_s'] + 2.0 <= 5.5
