@@ -1,14 +1,22 @@
-"""The Fast DDS profile for large messages (config/fastdds_large_data.xml), set by the package.
+"""The Fast DDS profiles of the package, one per kind of node, set by the package.
+
+The nodes that move images and clouds (:data:`LARGE_DATA_NODES`) get
+config/fastdds_large_data.xml (shared memory with a 64 MB segment, and UDPv4); every other
+node gets config/fastdds_small_data.xml (UDPv4 only), so that no 500 Hz writer uses the
+shared-memory ports, which a process killed at the wrong moment leaves locked
+(docs/transport.md). Tools, which may subscribe to anything, get the large-data profile.
 
 Fast DDS reads ``FASTRTPS_DEFAULT_PROFILES_FILE`` when a process creates its first
 participant (rclpy.init + the first node), so :func:`large_data_env` must run before that:
-the perception nodes call it in ``main()``, dia10-bringup and the test harness for every
-process they start, dia10-bench for itself and the nodes it starts.
+every node's ``main()`` calls it (nodes/_runner.py), dia10-bringup and the test harness for
+every process they start, dia10-bench for itself and the nodes it starts.
 
 Left alone: a profile the user chose (``FASTRTPS_DEFAULT_PROFILES_FILE`` or
-``FASTDDS_DEFAULT_PROFILES_FILE`` already set), another RMW (``RMW_IMPLEMENTATION`` not
-Fast DDS), and ``DIA10_FASTDDS_PROFILE=none`` (the middleware's defaults).
-``DIA10_FASTDDS_PROFILE=<path>`` selects another file.
+``FASTDDS_DEFAULT_PROFILES_FILE`` set to a file that is not one of the package's), another
+RMW (``RMW_IMPLEMENTATION`` not Fast DDS), and ``DIA10_FASTDDS_PROFILE=none`` (the
+middleware's defaults). ``DIA10_FASTDDS_PROFILE=shm`` gives every node the large-data
+profile (shared memory everywhere, as before the split); ``DIA10_FASTDDS_PROFILE=<path>``
+gives every node that file.
 
 :func:`keep_large_buffers` is the other half of moving multi-megabyte messages quickly: a
 raw 640 x 480 cloud is 2.5-3.7 MB, and every take (the middleware's buffers, then the
@@ -32,15 +40,27 @@ import sys
 from dia10_avoidance.core.config.resources import resolve
 
 PROFILE = 'package://dia10_avoidance/config/fastdds_large_data.xml'
+SMALL_PROFILE = 'package://dia10_avoidance/config/fastdds_small_data.xml'
 PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 SWITCH = 'DIA10_FASTDDS_PROFILE'
+# The node executables that publish or subscribe to depth images or raw clouds.
+LARGE_DATA_NODES = frozenset({'sim_camera', 'depth_ingest', 'cloud_filter', 'bag_player'})
 
 
-def large_data_env(env: MutableMapping[str, str]) -> str | None:
-    """Point ``env`` (e.g. ``os.environ``) at the package's profile when nothing else is
-    chosen; returns the profile file in effect for Fast DDS, or None."""
+def profile_for(node: str | None) -> str:
+    """The package's profile (a package:// URI) for the node executable ``node``; None (a
+    tool, or a process that is not a node) gets the large-data one."""
+    return SMALL_PROFILE if node is not None and node not in LARGE_DATA_NODES else PROFILE
+
+
+def large_data_env(env: MutableMapping[str, str], node: str | None = None) -> str | None:
+    """Point ``env`` (e.g. ``os.environ``) at the package's profile for ``node`` (its
+    executable's name; None: a tool) when nothing else is chosen; returns the profile file
+    in effect for Fast DDS, or None. A variable that holds one of the package's own
+    profiles (set by a parent process for itself) is replaced by the one for ``node``."""
+    ours = {str(resolve(PROFILE)), str(resolve(SMALL_PROFILE))}
     for name in PROFILE_VARIABLES:
-        if env.get(name):
+        if env.get(name) and env[name] not in ours:
             return env[name]
     if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') not in ('rmw_fastrtps_cpp',
                                                                   'rmw_fastrtps_dynamic_cpp'):
@@ -48,7 +68,11 @@ def large_data_env(env: MutableMapping[str, str]) -> str | None:
     choice = env.get(SWITCH, '')
     if choice.lower() == 'none':
         return None
-    path = str(resolve(choice or PROFILE))
+    if choice.lower() == 'shm':
+        choice = PROFILE
+    path = str(resolve(choice or profile_for(node)))
+    for name in PROFILE_VARIABLES[1:]:
+        env.pop(name, None)
     env[PROFILE_VARIABLES[0]] = path
     return path
 
@@ -84,10 +108,8 @@ def keep_large_buffers() -> bool:
 
 
 def prepare_for_large_data() -> None:
-    """What a perception node's ``main()`` does before rclpy.init: large messages over
-    shared memory (:func:`large_data_env` on this process's environment) and no page
-    faults on every message buffer (:func:`keep_large_buffers`)."""
-    large_data_env(os.environ)
+    """What a perception node's ``main()`` does before rclpy.init: no page faults on every
+    message buffer (:func:`keep_large_buffers`); its profile is set by nodes/_runner.py."""
     keep_large_buffers()
 # Fast DDS 2.x shared-memory files (Jazzy: Fast DDS 2.14): a data segment
 # ``fastrtps_<16 hex>`` of each participant (the 64 MB of the profile above) with its lock

@@ -19,7 +19,7 @@ from rclpy.node import Node
 
 from dia10_avoidance.core.config.schema import ConfigError
 
-from ._fastdds import remove_stale_shm
+from ._fastdds import large_data_env, remove_stale_shm
 from ._liveness import InputWatch
 
 EXIT_CONFIG = 2
@@ -51,6 +51,9 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None,
         if removed:
             print(f'[INFO] removed {len(removed)} shared-memory file(s) that dead processes '
                   f'left in /dev/shm: {", ".join(p.name for p in removed)}', flush=True)
+    # This node's Fast DDS profile (shared memory only for the nodes of large messages),
+    # unless the user chose one; Fast DDS reads it when the first participant is made.
+    large_data_env(os.environ, factory.__module__.rsplit('.', 1)[-1])
     rclpy.init(args=argv)
     node = None
     watch = None

@@ -114,7 +114,7 @@ class Child:
         env = dict(os.environ)
         env.setdefault('PYTHONUNBUFFERED', '1')
         env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
-        large_data_env(env)  # Fast DDS profile for large messages (nodes/_fastdds.py)
+        large_data_env(env, launch.executable)  # its Fast DDS profile (nodes/_fastdds.py)
         self.proc = group.start(self.name, argv, env, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
         tag = f'[{self.name}]'.ljust(width + 2)

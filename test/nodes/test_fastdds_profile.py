@@ -1,12 +1,12 @@
-"""The Fast DDS profile for large messages: shipped, valid, and set only when nothing else
-was chosen (nodes/_fastdds.py)."""
+"""The Fast DDS profiles: shipped, valid, one per kind of node, and set only when nothing
+else was chosen (nodes/_fastdds.py)."""
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
 from dia10_avoidance.core.config.resources import resolve
-from dia10_avoidance.nodes._fastdds import PROFILE, large_data_env
+from dia10_avoidance.nodes._fastdds import LARGE_DATA_NODES, PROFILE, SMALL_PROFILE, large_data_env
 
 NS = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
 
@@ -31,10 +31,46 @@ def test_the_package_profile_is_set_when_nothing_else_is_chosen():
     assert path == env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(resolve(PROFILE))
 
 
+def _transports(uri: str) -> list[str]:
+    root = ET.parse(resolve(uri)).getroot()
+    kinds = {t.findtext('p:transport_id', namespaces=NS): t.findtext('p:type', namespaces=NS)
+             for t in root.iterfind('p:transport_descriptors/p:transport_descriptor', NS)}
+    participant = root.find('p:participant', NS)
+    assert participant.get('is_default_profile') == 'true'
+    assert participant.findtext('p:rtps/p:useBuiltinTransports', namespaces=NS) == 'false'
+    return [kinds[e.text] for e in
+            participant.iterfind('p:rtps/p:userTransports/p:transport_id', NS)]
+
+
+def test_only_the_nodes_of_large_messages_use_shared_memory():
+    assert _transports(SMALL_PROFILE) == ['UDPv4']
+    assert _transports(PROFILE) == ['SHM', 'UDPv4']
+    for node in ('controller', 'hsc_bridge', 'mock_robot', 'mock_nx100'):
+        env = {}
+        assert large_data_env(env, node) == str(resolve(SMALL_PROFILE))
+    for node in [*sorted(LARGE_DATA_NODES), None]:  # None: a tool
+        env = {}
+        assert large_data_env(env, node) == str(resolve(PROFILE))
+
+
+def test_a_parents_package_profile_is_replaced_by_the_nodes_own():
+    # dia10-bringup or the test harness set the large-data profile for their own process;
+    # the controller they start gets its own, a user's file would be kept (below).
+    env = {'FASTRTPS_DEFAULT_PROFILES_FILE': str(resolve(PROFILE))}
+    assert large_data_env(env, 'controller') == str(resolve(SMALL_PROFILE))
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(resolve(SMALL_PROFILE))
+
+
+def test_shared_memory_everywhere_on_request():
+    env = {'DIA10_FASTDDS_PROFILE': 'shm'}
+    assert large_data_env(env, 'controller') == str(resolve(PROFILE))
+
+
 def test_a_users_choice_is_left_alone():
     for name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
         env = {name: '/etc/my_profile.xml'}
         assert large_data_env(env) == '/etc/my_profile.xml'
+        assert large_data_env(env, 'controller') == '/etc/my_profile.xml'
         assert env == {name: '/etc/my_profile.xml'}
     for env in ({'DIA10_FASTDDS_PROFILE': 'none'}, {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}):
         before = dict(env)
