@@ -14,6 +14,13 @@ publishes none:
 - per topic: matched publishers, messages received, seconds since the last one; and the
   process id, which tells one start of a node from the next.
 
+A node that dia10-bringup started again after a death (``DIA10_RESTARTED`` set in its
+environment) and whose streaming input has had a matched publisher for
+``inputs.exit_when_deaf`` seconds without ever delivering a message came up deaf: it logs
+why and exits with code 3 (:data:`EXIT_DEAF`), and bringup starts it once more. Fast DDS
+sometimes matches a restarted participant and never delivers to it, over shared memory and
+over UDP alike (docs/transport.md); a new process is heard.
+
 Event inputs (a goal pose, published only now and then) are listed but never called silent:
 a node names them in its ``event_inputs`` attribute (resolved topic names). Subscriptions
 that no executor spins (the controller and sim_camera take their joint states in their own
@@ -47,6 +54,10 @@ class InputCount:
     last: float | None = None  # last message
     last_empty: float | None = None  # last take that found nothing (taken inputs)
     first_publisher: float | None = None  # first time a matched publisher was seen
+
+
+EXIT_DEAF = 3  # exit code of a restarted node that came up deaf
+RESTARTED = 'DIA10_RESTARTED'  # set by dia10-bringup in the environment of a restarted node
 
 
 @dataclass(frozen=True)
@@ -86,6 +97,13 @@ def judge(count: InputCount, publishers: int, now: float, timeout: float) -> Inp
     return InputState(count.topic, publishers, count.received, age, silent)
 
 
+def deaf_since_start(count: InputCount, publishers: int, now: float, after: float) -> bool:
+    """A streaming input that has had a matched publisher for more than ``after`` s (since
+    ``count.first_publisher``) and has never delivered a message; ``after`` 0: never."""
+    return (after > 0 and not count.event and count.received == 0 and publishers > 0
+            and count.first_publisher is not None and now - count.first_publisher > after)
+
+
 _lock = threading.Lock()
 _counts: dict[int, InputCount] = {}  # id(subscription) -> its count
 
@@ -120,6 +138,8 @@ class InputWatch:
         self.node = node
         self.timeout = _setting(node, 'silent_timeout')
         period = _setting(node, 'period')
+        deaf_after = _setting(node, 'exit_when_deaf')
+        self.deaf_after = deaf_after if os.environ.get(RESTARTED) else 0.0
         events = set(getattr(node, 'event_inputs', ()))
         self._subs: list[tuple[Any, InputCount]] = []
         taken = tuple(getattr(node, 'taken_subscriptions', ()))
@@ -159,8 +179,24 @@ class InputWatch:
     def states(self, now: float | None = None) -> list[InputState]:
         now = time.monotonic() if now is None else now
         with _lock:
-            return [judge(count, sub.get_publisher_count(), now, self.timeout)
-                    for sub, count in self._subs]
+            states = []
+            for sub, count in self._subs:
+                publishers = sub.get_publisher_count()
+                states.append(judge(count, publishers, now, self.timeout))
+                if deaf_since_start(count, publishers, now, self.deaf_after):
+                    self._exit_deaf(count.topic, publishers)
+            return states
+
+    def _exit_deaf(self, topic: str, publishers: int) -> None:
+        """End this restarted process, which came up deaf, so that bringup starts it again."""
+        if getattr(self.node, 'exit_code', 0) == EXIT_DEAF:
+            return
+        self.node.get_logger().fatal(
+            f'input {topic} has had {publishers} matched publisher(s) for more than '
+            f'{self.deaf_after:g} s and has delivered nothing since this restart: this '
+            f'process came up deaf; exiting with code {EXIT_DEAF} to be started again')
+        self.node.exit_code = EXIT_DEAF
+        self.node.context.try_shutdown()
 
     def publish(self) -> None:
         """The inputs status alone, for a node that publishes no diagnostics itself."""

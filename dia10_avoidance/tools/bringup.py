@@ -15,7 +15,9 @@ Bringup stops every node on Ctrl-C (SIGINT) or SIGTERM, as soon as one node exit
 own, and on an error of its own: SIGINT, then SIGTERM and SIGKILL after ``shutdown_timeout``
 each. With ``bringup.restarts`` (or ``--restarts N``) above 0, a node that dies is logged
 (who, the exit code or the signal, its last lines) and started again while the others keep
-running, up to N restarts in all; the death after that stops every node. Once its nodes
+running, up to N restarts in all; the death after that stops every node. A restarted node
+that comes up deaf (an input matched but never delivered, ``inputs.exit_when_deaf``) exits
+with code 3 and is started again, which counts as a restart. Once its nodes
 have stopped, bringup removes the Fast DDS shared-memory files that killed processes left
 in /dev/shm (docs/transport.md). The exit code is 0 when every node ended with 0, 1 when
 one failed (the report names it), 2 for a bad profile or a node that is not installed. The
@@ -43,6 +45,7 @@ from dia10_avoidance.core.config.resources import resolve, share_dir
 from dia10_avoidance.core.config.schema import ConfigError
 
 from ..nodes._fastdds import large_data_env, remove_stale_shm
+from ..nodes._liveness import EXIT_DEAF, RESTARTED
 from ._processes import ProcessGroup
 
 PACKAGE = 'dia10_avoidance'
@@ -109,9 +112,11 @@ class Child:
     """One node process whose output is copied to ours, each line prefixed with its name."""
 
     def __init__(self, launch: NodeLaunch, argv: list[str], width: int, colour: str | None,
-                 lock: threading.Lock, group: ProcessGroup) -> None:
+                 lock: threading.Lock, group: ProcessGroup, restarted: bool = False) -> None:
         self.name = launch.name
         env = dict(os.environ)
+        if restarted:  # a restarted node that comes up deaf exits to be started again
+            env[RESTARTED] = '1'  # (nodes/_liveness.py)
         env.setdefault('PYTHONUNBUFFERED', '1')
         env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
         large_data_env(env, launch.executable)  # its Fast DDS profile (nodes/_fastdds.py)
@@ -155,6 +160,7 @@ class Bringup:
         self.group = ProcessGroup(config.shutdown_timeout, self.say)
         self.stop_reason = ''
         self.restarts: dict[str, int] = {}  # node name -> times started again
+        self.deaf: dict[str, int] = {}  # node name -> exits of a restart that came up deaf
         self.dead: list[Child] = []  # processes that died and were replaced
         self._wake = threading.Event()
 
@@ -201,6 +207,9 @@ class Bringup:
     def _died(self, k: int, child: Child, code: int) -> None:
         """Log who died and why; start it again while restarts are left, else stop."""
         why = (f'killed by {signal.Signals(-code).name}' if code < 0 else f'exit code {code}')
+        if code == EXIT_DEAF:
+            why += ': it came up deaf to an input after its restart'
+            self.deaf[child.name] = self.deaf.get(child.name, 0) + 1
         child.finish_output()
         last = ' | '.join(child.tail[-3:]) or '(no output)'
         used = sum(self.restarts.values())
@@ -217,7 +226,7 @@ class Bringup:
         width = max(len(c.name) for c in self.children)
         colour = _COLOURS[k % len(_COLOURS)] if self.colour else None
         self.children[k] = Child(child.launch, child.argv, width, colour, self.lock,
-                                 self.group)
+                                 self.group, restarted=True)
         self.dead.append(child)
         self.say(f'started {child.name} again (pid {self.children[k].proc.pid})')
 
@@ -242,7 +251,8 @@ class Bringup:
             self.say('FAILED: ' + ', '.join(f'{n} ({c})' for n, c in failed.items()))
         print(json.dumps({'profile': str(self.path), 'stopped_by': self.stop_reason,
                           'exit_codes': results, 'failed': sorted(failed),
-                          'restarts': self.restarts, 'ok': not failed}, sort_keys=True),
+                          'restarts': self.restarts, 'deaf_exits': self.deaf,
+                          'ok': not failed}, sort_keys=True),
               flush=True)
         return EXIT_FAILED if failed else 0
 

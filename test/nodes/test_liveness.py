@@ -8,7 +8,13 @@ import pytest
 from sensor_msgs.msg import JointState, PointCloud2
 
 from dia10_avoidance.io.messages import xyz_to_cloud
-from dia10_avoidance.nodes._liveness import InputCount, judge
+from dia10_avoidance.nodes._liveness import (
+    EXIT_DEAF,
+    RESTARTED,
+    InputCount,
+    deaf_since_start,
+    judge,
+)
 
 
 def test_a_stream_with_a_publisher_and_nothing_for_the_timeout_is_silent():
@@ -40,6 +46,20 @@ def test_a_taken_input_is_silent_only_when_a_late_take_found_nothing():
     assert not judge(count, 1, 5.0, 2.0).silent
     count.last_empty = 2.5  # nothing 2.5 s after the publisher appeared: deaf
     assert judge(count, 1, 5.0, 2.0).silent
+
+
+def test_deaf_since_start_needs_a_publisher_for_the_whole_wait_and_no_message_at_all():
+    count = InputCount('/points')
+    judge(count, 1, 10.0, 2.0)  # a publisher first seen at 10 s
+    assert not deaf_since_start(count, 1, 14.9, 5.0)
+    assert deaf_since_start(count, 1, 15.1, 5.0)
+    assert not deaf_since_start(count, 1, 15.1, 0.0)  # 0: never
+    assert not deaf_since_start(count, 0, 15.1, 5.0)  # nobody publishes now
+    count.received = 1  # one message since the start: heard, whatever came after
+    assert not deaf_since_start(count, 1, 100.0, 5.0)
+    event = InputCount('/goal', event=True)
+    judge(event, 1, 0.0, 2.0)
+    assert not deaf_since_start(event, 1, 100.0, 5.0)
 
 
 def _inputs(msg: DiagnosticArray, node: str) -> DiagnosticStatus | None:
@@ -80,6 +100,21 @@ def test_cloud_filter_reports_a_matched_cloud_publisher_that_delivers_nothing(ro
     diags.wait(arriving, timeout=30.0, what='the cloud input arriving again')
     assert proc.alive()
     assert 'input /obstacles/cloud_raw is silent' in proc.output()
+
+
+@pytest.mark.ros
+def test_a_restarted_node_that_comes_up_deaf_exits_to_be_started_again(ros):
+    # A cloud publisher matched but silent, as a participant that came up deaf sees it. A
+    # first start only reports it; a restart (DIA10_RESTARTED, set by dia10-bringup) ends.
+    from rclpy.qos import qos_profile_sensor_data
+
+    clouds = ros.publisher(PointCloud2, 'obstacles/cloud_raw', qos_profile_sensor_data)
+    proc = ros.start('cloud_filter', '-p', 'inputs.silent_timeout:=0.5',
+                     '-p', 'inputs.exit_when_deaf:=1.0', extra_env={RESTARTED: '1'})
+    ros.wait_for_subscribers(clouds, timeout=60.0)
+    code = proc.wait(timeout=30.0)
+    assert code == EXIT_DEAF, proc.output()[-2000:]
+    assert 'came up deaf' in proc.output()
 
 
 def test_a_profile_checks_the_inputs_parameters(tmp_path):

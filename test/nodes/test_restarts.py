@@ -10,7 +10,10 @@ docs/transport.md). After each restart:
   streaming input with a matched publisher and messages received since it started;
 - every other node's streaming inputs receive more than they had at the kill (the others
   hear the new publisher, and the chain carries data end to end again).
-Freshness (how fast the data comes on a loaded machine) is not judged here.
+Freshness (how fast the data comes on a loaded machine) is not judged here. A restart that
+comes up deaf (Fast DDS matched it but delivers nothing; docs/transport.md) exits on its
+own after ``inputs.exit_when_deaf`` and bringup starts it once more: the check follows the
+node to its newest process, and such extra restarts are counted and printed apart.
 
 Each start removes the data segments that killed processes left in /dev/shm; once bringup
 has stopped, no file of a killed process is left (a file is a dead process's when no
@@ -38,6 +41,7 @@ RESTARTS = int(os.environ.get('DIA10_RESTARTS', '2'))
 LISTENING = tuple(n for n in NODES if n != 'mock_nx100')  # mock_nx100 has no ROS input
 EVENT_INPUTS = ('/goal', '/controller/goal')
 TIMEOUT = 60.0  # s per restart: a node's start-up on a loaded 2-core machine
+DEAF_MARGIN = max(2, RESTARTS * len(NODES) // 10)  # restarts left for deaf exits
 # Retried once: a reader can be wedged by a writer killed inside the middleware
 # (docs/transport.md, 'Known limit'), which this test then reports as a timeout.
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.flaky(reruns=1),
@@ -88,12 +92,15 @@ def _shm_locks_of(pid: int) -> set[Path]:
 
 
 def _hearing(inputs: Inputs, before: dict[str, dict[str, int]],
-             pids: dict[str, int] | None = None) -> bool:
+             pids: dict[str, int] | None = None, log: Path | None = None) -> bool:
     """Every node's every streaming input has a matched publisher and has received more
     than it had at ``before`` (the restarted node's counts start again from zero), in the
-    reports of the processes ``pids``."""
+    reports of the processes ``pids`` (updated from bringup's ``log`` when a node was
+    started once more)."""
     for node in LISTENING:
         if pids and inputs.pid(node) != pids[node]:
+            if log is not None and inputs.pid(node) == _pid(log, node):
+                pids[node] = inputs.pid(node)  # started again after a deaf exit
             return False
         now = inputs.received(node)
         if not now or any(p < 1 for p in inputs.publishers(node).values()):
@@ -115,7 +122,7 @@ def test_each_node_killed_and_restarted_hears_every_topic_again(ros, tmp_path: P
     inputs = Inputs()
     ros.node.create_subscription(DiagnosticArray, '/diagnostics', inputs.add, 50)
     log = tmp_path / 'bringup.log'
-    total = RESTARTS * len(NODES)
+    total = RESTARTS * len(NODES) + DEAF_MARGIN
     bringup = NodeProcess('dia10_avoidance.tools.bringup',
                           [str(PROFILE), '--restarts', str(total)], ros.env, log)
     try:
@@ -124,7 +131,10 @@ def test_each_node_killed_and_restarted_hears_every_topic_again(ros, tmp_path: P
         bringup.stop(signal.SIGINT, timeout=30.0)
     assert bringup.proc.returncode == 0, bringup.output()[-3000:]
     summary = json.loads(bringup.output().strip().splitlines()[-1])
-    assert summary['restarts'] == dict.fromkeys(NODES, RESTARTS), summary
+    deaf = summary['deaf_exits']
+    print('restarts that came up deaf and were started once more:', deaf)
+    assert {n: summary['restarts'].get(n, 0) - deaf.get(n, 0) for n in NODES} == \
+        dict.fromkeys(NODES, RESTARTS), summary
     # Stopped, bringup leaves no shared-memory file of a killed process behind.
     stale = set(stale_shm_files())
     left = sorted(str(p) for _, p in left_by_dead if p in stale)
@@ -136,7 +146,7 @@ def _run(inputs: Inputs, bringup: NodeProcess, log: Path) -> set[tuple[str, Path
     def wait_hearing(before: dict[str, dict[str, int]], timeout: float, what: str,
                      pids: dict[str, int] | None = None) -> None:
         try:
-            wait_until(lambda: _hearing(inputs, before, pids), timeout, what)
+            wait_until(lambda: _hearing(inputs, before, pids, log), timeout, what)
         except TimeoutError as exc:
             report = {n: (inputs.publishers(n), inputs.received(n)) for n in LISTENING}
             raise AssertionError(f'{exc}; (publishers, received) before {before}, now '

@@ -18,3 +18,9 @@ class InputsConfig:
                           'diagnostics of its own (the others carry it in theirs)', low=0.05,
                           high=60.0,
                           unit='s')
+    exit_when_deaf: float = param(
+        10.0, 'a node that dia10-bringup started again after a death exits with code 3 when '
+        'one of its streaming inputs has had a matched publisher for this long and has '
+        'never delivered a message (a participant that came up deaf), so that bringup '
+        'starts it once more; 0: never. A first start is never ended this way', low=0.0,
+        high=600.0, unit='s')
