@@ -36,6 +36,18 @@ def _shut_down(node: Node, wait: float) -> bool:
     return True
 
 
+def executable(factory: Callable[[], Node]) -> str:
+    """The node executable ``factory`` belongs to (``cloud_filter`` for
+    dia10_avoidance.nodes.cloud_filter), also when its module runs as ``__main__``
+    (``python -m dia10_avoidance.nodes.cloud_filter``)."""
+    module = factory.__module__
+    if module == '__main__':
+        spec = getattr(sys.modules.get('__main__'), '__spec__', None)
+        module = spec.name if spec is not None else os.path.splitext(
+            os.path.basename(sys.argv[0]))[0]
+    return module.rsplit('.', 1)[-1]
+
+
 def run(factory: Callable[[], Node], args: Sequence[str] | None = None,
         threads: int = 1) -> int:
     """Run the node built by ``factory`` until shutdown; returns the process exit code."""
@@ -53,7 +65,8 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None,
                   f'left in /dev/shm: {", ".join(p.name for p in removed)}', flush=True)
     # This node's Fast DDS profile (shared memory only for the nodes of large messages),
     # unless the user chose one; Fast DDS reads it when the first participant is made.
-    large_data_env(os.environ, factory.__module__.rsplit('.', 1)[-1])
+    profile = large_data_env(os.environ, executable(factory))
+    print(f'[INFO] Fast DDS profile: {profile or "the middleware defaults"}', flush=True)
     rclpy.init(args=argv)
     node = None
     watch = None

@@ -91,3 +91,22 @@ def test_large_buffers_are_kept_by_glibc():
     from dia10_avoidance.nodes._fastdds import keep_large_buffers
 
     assert keep_large_buffers() is sys.platform.startswith('linux')
+
+
+def test_a_node_run_as_a_module_is_known_by_its_executable(monkeypatch):
+    # ``python -m dia10_avoidance.nodes.cloud_filter`` (dia10-bringup, the tests, the benches)
+    # runs the module as __main__: it must still get the large-data profile.
+    import importlib.machinery
+    import sys
+    import types
+
+    from dia10_avoidance.nodes._runner import executable
+    from dia10_avoidance.nodes.cloud_filter import CloudFilter
+
+    assert executable(CloudFilter) == 'cloud_filter'
+    main = types.ModuleType('__main__')
+    main.__spec__ = importlib.machinery.ModuleSpec('dia10_avoidance.nodes.cloud_filter', None)
+    monkeypatch.setitem(sys.modules, '__main__', main)
+    run_as_main = type('CloudFilter', (), {'__module__': '__main__'})
+    assert executable(run_as_main) == 'cloud_filter'
+    assert large_data_env({}, executable(run_as_main)) == str(resolve(PROFILE))

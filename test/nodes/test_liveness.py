@@ -115,6 +115,9 @@ def test_a_restarted_node_that_comes_up_deaf_exits_to_be_started_again(ros):
     code = proc.wait(timeout=30.0)
     assert code == EXIT_DEAF, proc.output()[-2000:]
     assert 'came up deaf' in proc.output()
+    # run as ``python -m``, it still took the shared-memory profile of the perception nodes
+    assert 'Fast DDS profile: ' in proc.output()
+    assert 'fastdds_large_data.xml' in proc.output().split('Fast DDS profile: ')[1][:300]
 
 
 def test_a_profile_checks_the_inputs_parameters(tmp_path):
