@@ -103,7 +103,8 @@ controller:
       stop_distance: 0.05        # m
       intrusion_distance: 0.1    # m, C
       slow_margin: 0.3           # m: slows from S_p + margin, stops at S_p
-      evade_in_stop: true        # in a stop, back away from anyone near (false: the standard's stop)
+      evade_in_stop: false       # true: below S_p back away from anyone near (EVADING, beyond
+                                 # the standard); false: the standard's protective stop
       evade_range: 1.0           # m
       evade_speed: 0.8           # m/s (the joint velocity limits still apply)
       monitor_range: 3.0         # m

@@ -72,6 +72,7 @@ controller:
       enabled: true
     ssm:                         # ISO/TS 15066: slow down, protective stop below S_p
       enabled: true              # measure T_r, T_s and S_s on your robot and set them
+      evade_in_stop: false       # the standard's protective stop: to rest within stop_time
     goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1
     goal_orientation: [0.0, 0.0, 0.0, 1.0]
     realtime_priority: 50        # SCHED_FIFO for the loop (callbacks at 49); grant rtprio (limits.conf)

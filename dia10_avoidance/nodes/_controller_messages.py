@@ -28,6 +28,7 @@ LEVEL = {
     ControllerStatus.PROTECTIVE_STOP: DiagnosticStatus.WARN,
     ControllerStatus.SPEED_REDUCED: DiagnosticStatus.OK,
     ControllerStatus.ESCAPING: DiagnosticStatus.OK,
+    ControllerStatus.EVADING: DiagnosticStatus.WARN,
 }
 
 

@@ -89,3 +89,15 @@ def min_clearance(robot: CapsuleSet, people: CapsuleSet) -> Clearance:
     u = gap / norm if norm > _EPS else np.zeros(3)
     return Clearance(float(surface[i, j]), int(i), int(j), c1 + robot.radii[i] * u,
                      c2 - people.radii[j] * u)
+
+
+def approach_speed(before: CapsuleSet, after: CapsuleSet, people: CapsuleSet,
+                   dt: float) -> float:
+    """The largest speed (m/s) at which any robot capsule approaches any person capsule
+    while the robot moves from ``before`` to ``after`` in ``dt`` s with the people held
+    still: max_ij (d_ij(before) - d_ij(after)) / dt over every pair, the robot's own
+    motion toward each person (0 when nothing approaches or nobody is there)."""
+    if not len(people.radii) or dt <= 0.0:
+        return 0.0
+    closing = capsule_distances(before, people) - capsule_distances(after, people)
+    return max(0.0, float(closing.max()) / dt)

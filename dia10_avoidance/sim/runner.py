@@ -42,13 +42,14 @@ import numpy as np
 
 from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.control.obstacles import ObstacleSet
+from dia10_avoidance.core.control.status import ControllerStatus
 from dia10_avoidance.core.model.body import capsules
 from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix
 from dia10_avoidance.core.perception.cloud_fusion import CloudFusion
 from dia10_avoidance.core.perception.depth_projection import depth_image
 from dia10_avoidance.core.perception.occlusion import filter_with_shadows
 
-from .clearance import capsule_distances
+from .clearance import approach_speed, capsule_distances
 from .core_objects import (
     build_body_filter,
     build_controller,
@@ -226,6 +227,7 @@ class ScenarioRunner:
         shapes = model.shapes
         evaluated = np.zeros(steps, dtype=bool)
         last_clearance = -math.inf
+        stop = _StopWatch()
         wall0 = time.perf_counter()
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix='perception') as worker:
             def submit(i: int, t_c: float) -> tuple[float, Future]:
@@ -254,13 +256,20 @@ class ScenarioRunner:
                     last_clearance = self._clearance(series, k, capsules(shapes, state), t)
                     evaluated[k] = True
                 # 5. the drive executes the command until the next cycle
+                stopping = out.status is ControllerStatus.PROTECTIVE_STOP
+                before = capsules(shapes, model.compute(self.q, jacobians=False)) \
+                    if stopping else None
                 drive.command(out.u, t)
                 self.q[model.ctrl_q] = drive.step(t + dt, dt)
+                if stopping:
+                    after = capsules(shapes, model.compute(self.q, jacobians=False))
+                    stop.note(approach_speed(before, after, self.people.capsules(t), dt))
             frames.finish()
         _fill_skipped(series, evaluated)
         wall = time.perf_counter() - wall0
         summary = summarise(series, sc, model, self._final_target())
         summary['pipeline'] = self._pipeline_summary()
+        summary['protective_stop'] = stop.summary(dt)
         summary['performance'] = {
             'wall_s': wall, 'real_time_factor': sc.duration / wall if wall > 0 else math.inf,
             'perception_s': frames.perception_s, 'waited_for_perception_s': frames.waited_s,
@@ -295,6 +304,21 @@ class ScenarioRunner:
         if cfg.reference.mode == 'waypoints':
             return np.full(3, np.nan), rot  # a loop never finishes
         return np.array(cfg.goal_position, dtype=float), rot
+
+
+class _StopWatch:
+    """During PROTECTIVE_STOP: the largest speed at which any robot part approaches any
+    person, from the true geometry (clearance.approach_speed), per cycle."""
+
+    def __init__(self) -> None:
+        self.speeds: list[float] = []
+
+    def note(self, speed: float) -> None:
+        self.speeds.append(speed)
+
+    def summary(self, dt: float) -> dict[str, Any]:
+        return {'duration_s': len(self.speeds) * dt,
+                'max_approach_speed_m_s': max(self.speeds, default=0.0)}
 
 
 def run_scenario(scenario: Scenario) -> RunResult:

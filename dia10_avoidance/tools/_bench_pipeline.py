@@ -55,7 +55,7 @@ from ._bench_probe import Probe as _Probe
 BENCH_CAMERA = 'bench/sim_camera'
 # The controller's reaction to an obstacle in range: AVOIDING, or ESCAPING when it turns away
 # from a fast obstacle (the sphere appears at once), or speed and separation monitoring's.
-REACTIONS = {1, 10, 8, 9}  # AVOIDING, ESCAPING, PROTECTIVE_STOP, SPEED_REDUCED
+REACTIONS = {1, 10, 8, 9, 11}  # AVOIDING, ESCAPING, PROTECTIVE_STOP, SPEED_REDUCED, EVADING
 LATENCY_TARGETS_MS = {'p50': 15.0, 'p99': 30.0}
 
 

@@ -108,3 +108,18 @@ def test_a_crowd_concatenates_people_and_its_clearance_to_the_robot_is_exact(rob
                for i in range(len(arm.radii)) for j in range(len(caps.radii)))
     assert c.distance == pytest.approx(best, abs=5e-3)
     assert c.distance <= best + 1e-9
+
+
+def test_approach_speed_counts_the_robot_moving_toward_a_person():
+    def caps(x):
+        a = np.array([[x, 0.0, 0.0], [0.0, 5.0, 0.0]])
+        return CapsuleSet(a, a + [0.0, 0.0, 0.2], np.array([0.05, 0.05]))
+
+    person = CapsuleSet(np.array([[1.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 1.0]]),
+                        np.array([0.1]))
+    dt = 0.002
+    assert cl.approach_speed(caps(0.0), caps(0.001), person, dt) == pytest.approx(0.5)
+    assert cl.approach_speed(caps(0.0), caps(-0.001), person, dt) == 0.0  # moving away
+    assert cl.approach_speed(caps(0.0), caps(0.0), person, dt) == 0.0  # at rest
+    nobody = CapsuleSet(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+    assert cl.approach_speed(caps(0.0), caps(0.001), nobody, dt) == 0.0

@@ -180,10 +180,11 @@ class ControllerSsmConfig(SsmConfig):
     enabled: bool = param(False, 'scale the command down as the separation approaches S_p '
                           'and stop below it (S1-S8); needs the obstacle tracker')
     evade_in_stop: bool = param(
-        True, 'in a protective stop the task stops and every point near an obstacle backs '
-        'away from it (evade_range, evade_speed), never moving toward an obstacle faster '
-        'than evade_toward_speed; false: the whole command ramps to rest (ISO/TS 15066 as '
-        'written, a person reaching into the stopped arm then touches it)')
+        False, 'beyond ISO/TS 15066 (status EVADING): below S_p the task stops and every '
+        'point near an obstacle backs away from it (evade_range, evade_speed), no control '
+        'sphere moving toward an obstacle point or its predicted position faster than '
+        'evade_toward_speed; false (the standard): PROTECTIVE_STOP, the whole command to '
+        'rest within stop_time')
     evade_range: float = param(
         1.0, 'in an evasive stop every monitored point closer than this to an obstacle moves '
         'away from it (eq. 19 profile over this range)', low=0.05, high=5.0, unit='m')
@@ -191,8 +192,9 @@ class ControllerSsmConfig(SsmConfig):
         0.8, 'in an evasive stop, the speed of a point at the obstacle (eq. 19 v_max)',
         low=0.0, high=2.0, unit='m/s')
     evade_toward_speed: float = param(
-        0.02, 'in an evasive stop no monitored robot point moves toward its nearest obstacle '
-        'point faster than this', low=0.0, high=0.5, unit='m/s')
+        0.02, 'while evading no control sphere and not the tool moves toward its nearest '
+        'obstacle point, or where its track takes it over stop_time, faster than this',
+        low=0.0, high=0.5, unit='m/s')
     min_points: int = param(
         5, 'obstacles (point groups, controller.obstacles) of fewer points are sensor noise '
         "for the monitor (a depth camera's flying pixels); the fields still see them",

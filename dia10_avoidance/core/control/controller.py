@@ -14,7 +14,8 @@ each stage a module with a typed result:
    18-21).
 5. Speed and separation monitoring (safety/separation_stage.py, ``ssm.enabled``): a scale s
    of the reference and the tool speed limits (S1-S7); s = 0 is a protective stop: the arm
-   ramps to rest, or evades with ``ssm.evade_in_stop``.
+   comes to rest within ``ssm.stop_time`` (PROTECTIVE_STOP), or, with ``ssm.evade_in_stop``,
+   moves away and never toward anyone (EVADING).
 6. Reference (references.py) at the reference time tau: p_d, p_d_dot, R_d, omega_d.
 7. Escape (safety/escape_stage.py, ``escape.enabled``): f_r turned away from a fast
    obstacle's path (E1-E8).
@@ -130,6 +131,7 @@ class ReactiveController:
                            if cfg.ssm.enabled else None)
         self.escape = EscapeStage(cfg.escape) if cfg.escape.enabled else None
         self._stop_rotation: np.ndarray | None = None  # held during an evasive stop
+        self._brake_rate: np.ndarray | None = None  # rad/s^2 per joint, in a protective stop
         self._t_prev: float | None = None
         self._tau = 0.0
         self._restart = True  # restart the reference from the measured pose
@@ -292,8 +294,10 @@ class ReactiveController:
         if self.separation is not None:
             monitor = self.separation.monitor(frame, query, obstacles, t, self.limiter.u)
             if monitor.scale <= 0.0:
-                return self._protective_stop(t, frame, theta_c, fields, monitor, flags, reason)
+                return self._protective_stop(t, frame, theta_c, fields, monitor, flags, reason,
+                                             speed, obstacles)
             self._stop_rotation = None
+            self._brake_rate = None
             if monitor.scale < 1.0:
                 flags |= StatusFlags.SPEED_REDUCED
                 speed = min(speed, monitor.scale)  # the reference and the tool limits
@@ -344,21 +348,21 @@ class ReactiveController:
 
     def _protective_stop(self, t: float, frame: ControlFrame, theta_c: np.ndarray,
                          fields: ObstacleFields, monitor: SsmOutput, flags: StatusFlags,
-                         reason: str) -> ControlOutput:
+                         reason: str, speed: float,
+                         obstacles: ObstacleSet | None) -> ControlOutput:
         """Separation at or below S_p: the task stops (the reference restarts from the
         measured pose when the monitor resumes).
 
-        ``ssm.evade_in_stop`` false: the whole command ramps to rest within the acceleration
-        limit (the standard's protective stop). True (beyond ISO/TS 15066, which only asks
-        that the robot not move toward the person): the arm ramps toward the evasion of
-        separation_stage.py instead, scaled so that no monitored point moves toward its
-        nearest obstacle point faster than ``ssm.evade_toward_speed``.
+        PROTECTIVE_STOP (the standard's stop): the command goes to rest within
+        ``ssm.stop_time`` (:meth:`_brake`) and holds zero, the repulsion included.
+        With ``ssm.evade_in_stop`` (beyond ISO/TS 15066, status EVADING) the arm moves
+        toward the evasion of separation_stage.py instead, scaled so that no control sphere
+        and not the tool moves toward any obstacle point, or any tracked person's position
+        predicted over the stopping time, faster than ``ssm.evade_toward_speed``, and within
+        the stale-data speed factor ``speed``.
         """
         cfg = self.cfg
-        flags |= StatusFlags.PROTECTIVE_STOP
         self._restart = True
-        reason = reason or (f'protective stop: separation {monitor.separation:.3f} m '
-                            f'<= S_p {monitor.protective_distance:.3f} m')
         u = None
         if cfg.ssm.evade_in_stop:
             if self._stop_rotation is None:
@@ -367,16 +371,39 @@ class ReactiveController:
             u = self.separation.evasion(frame, theta_c, e_o)
         if u is None:
             self._stop_rotation = None
-            u = self.limiter.ramp_to_zero(theta_c)
+            flags |= StatusFlags.PROTECTIVE_STOP
+            reason = reason or (f'protective stop: separation {monitor.separation:.3f} m '
+                                f'<= S_p {monitor.protective_distance:.3f} m')
+            u = self._brake(theta_c)
             return ControlOutput(t, u, status_of(flags), flags, reason, frame,
                                  links=fields.links, ee=fields.ee, ssm=monitor)
-        fastest = self.separation.toward_speed(frame, u)
+        self._brake_rate = None
+        flags |= StatusFlags.EVADING
+        reason = reason or (f'evading: separation {monitor.separation:.3f} m '
+                            f'<= S_p {monitor.protective_distance:.3f} m')
+        u = u * speed  # the stale-data speed factor, as every other motion
+        fastest = self.separation.toward_speed(frame, u, obstacles, cfg.ssm.stop_time)
         if fastest > cfg.ssm.evade_toward_speed:
             u = u * (cfg.ssm.evade_toward_speed / fastest)
-        limited = self.limiter.apply(u, np.zeros(self.n), theta_c, 1.0)
+        limited = self.limiter.apply(u, np.zeros(self.n), theta_c, speed)
         if limited.at_limit:
             flags |= StatusFlags.JOINT_LIMIT
-        return ControlOutput(t, limited.u.copy(), status_of(flags), flags,
-                             reason + ' (evading)', frame, None, nan3(), e_o, None, u, None,
-                             fields.links, fields.ee, speed_scale=0.0, limited=limited,
-                             ssm=monitor)
+        return ControlOutput(t, limited.u.copy(), status_of(flags), flags, reason, frame,
+                             None, nan3(), e_o, None, u, None, fields.links, fields.ee,
+                             speed_scale=0.0, limited=limited, ssm=monitor)
+
+    def _brake(self, theta_c: np.ndarray) -> np.ndarray:
+        """The protective stop's command: every joint to rest within ``ssm.stop_time`` T_s,
+        at the rate r_j = max(a_j, |u_j(0)| / T_s) fixed when the stop begins (a_j the
+        acceleration limit), |u_j| <- max(0, |u_j| - r_j dt), kept inside the position box."""
+        u = self.limiter.u
+        if self._brake_rate is None:
+            stop_time = self.cfg.ssm.stop_time
+            quick = (np.abs(u) / stop_time if stop_time > 0.0
+                     else np.full(self.n, np.inf))
+            self._brake_rate = np.maximum(self.limits.max_acceleration, quick)
+        u = np.sign(u) * np.maximum(np.abs(u) - self._brake_rate * self.period, 0.0)
+        lo, hi = self.limits.velocity_box(theta_c, self.period)
+        u = np.clip(u, lo, hi)
+        self.limiter.set(u)
+        return u

@@ -2,9 +2,9 @@
 reports) and the set of conditions behind it.
 
 The code is the most severe active condition, in this order (highest first):
-HALTED, PAUSED, JOINT_STATE_STALE, PROTECTIVE_STOP, OBSTACLE_STALE, SPEED_REDUCED,
-JOINT_LIMIT, DECELERATING_SINGULARITY, ESCAPING, AVOIDING, NORMAL. The flags keep every
-active condition for the diagnostics.
+HALTED, PAUSED, JOINT_STATE_STALE, PROTECTIVE_STOP, EVADING, OBSTACLE_STALE,
+SPEED_REDUCED, JOINT_LIMIT, DECELERATING_SINGULARITY, ESCAPING, AVOIDING, NORMAL. The flags
+keep every active condition for the diagnostics.
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ class ControllerStatus(enum.IntEnum):
     JOINT_STATE_STALE = 5  # joint state missing, old or not finite: zero command
     PAUSED = 6  # ~/pause true: decelerating to rest, then holding zero
     HALTED = 7  # ~/stop: decelerating to rest, latched until ~/pause false
-    PROTECTIVE_STOP = 8  # speed and separation monitoring: separation below S_p, stopping
+    PROTECTIVE_STOP = 8  # speed and separation monitoring: separation at or below S_p: to rest
     SPEED_REDUCED = 9  # speed and separation monitoring: slowing down or resuming
     ESCAPING = 10  # the end-effector reaction is turned away from a fast obstacle's path
+    EVADING = 11  # separation at or below S_p, ssm.evade_in_stop: moving away, never toward
 
 
 class StatusFlags(enum.IntFlag):
@@ -40,11 +41,13 @@ class StatusFlags(enum.IntFlag):
     PROTECTIVE_STOP = 1 << ControllerStatus.PROTECTIVE_STOP
     SPEED_REDUCED = 1 << ControllerStatus.SPEED_REDUCED
     ESCAPING = 1 << ControllerStatus.ESCAPING
+    EVADING = 1 << ControllerStatus.EVADING
 
 
 _PRIORITY = (
     ControllerStatus.HALTED, ControllerStatus.PAUSED, ControllerStatus.JOINT_STATE_STALE,
-    ControllerStatus.PROTECTIVE_STOP, ControllerStatus.OBSTACLE_STALE,
+    ControllerStatus.PROTECTIVE_STOP, ControllerStatus.EVADING,
+    ControllerStatus.OBSTACLE_STALE,
     ControllerStatus.SPEED_REDUCED, ControllerStatus.JOINT_LIMIT,
     ControllerStatus.DECELERATING_SINGULARITY, ControllerStatus.ESCAPING,
     ControllerStatus.AVOIDING,

@@ -1,4 +1,4 @@
-"""The speed and separation monitoring stage of a control cycle, and the evasive stop.
+"""The speed and separation monitoring stage of a control cycle, and the evasion (EVADING).
 
 Each cycle (:meth:`SeparationStage.monitor`, S1-S8 of ssm.py): the separation d from the
 control spheres' surfaces and the tool point to the nearest obstacle point within
@@ -10,9 +10,10 @@ at depth edges) and are left out of the monitor's index (the controller's observ
 single point of unknown speed would otherwise stop the arm (S_p at 1.6 m/s is about 1 m)
 and keep it from resuming.
 
-The evasive stop (:meth:`SeparationStage.evasion`, with ``ssm.evade_in_stop``): with no task
-to keep, each monitored point i (control sphere surface or tool) at gap d_i from its nearest
-obstacle point moves straight away from it with eq. (19)'s profile over the longer range R:
+The evasion (:meth:`SeparationStage.evasion`, with ``ssm.evade_in_stop``; status EVADING,
+beyond the standard, whose protective stop is a stop): with no task to keep, each monitored
+point i (control sphere surface or tool) at gap d_i from its nearest obstacle point moves
+straight away from it with eq. (19)'s profile over the longer range R:
 
     n_i . J_i u = V / (1 + exp((d_i (2 / R) - 1) b)),    V = ``ssm.evade_speed``,
     w_o J_o u = w_o K_o e_o   (hold the orientation of the stop's start, w_o = 0.3)
@@ -21,7 +22,10 @@ obstacle point moves straight away from it with eq. (19)'s profile over the long
 solved by weighted damped least squares (damped_least_squares.py; W of eq. 8-9, l =
 singularity.damping), so the joints near their limits move least and the orientation gives
 before a point does. The longer range makes room before a reaching hand arrives: within R
-the arm keeps backing off while anyone stays that close.
+the arm keeps backing off while anyone stays that close. The controller then scales the
+result so that :meth:`SeparationStage.toward_speed` (every control sphere and the tool,
+toward its nearest obstacle point now and toward where that point's track takes it over the
+stopping time) stays within ``ssm.evade_toward_speed``.
 """
 
 from __future__ import annotations
@@ -53,6 +57,8 @@ class MonitoredPoints:
     tool_normal: np.ndarray | None = None  # None: no obstacle near the tool
     gaps: np.ndarray = field(default_factory=lambda: np.zeros(0))  # sphere surface gaps, m
     tool_gap: float = math.inf  # m
+    nearest: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # per sphere, m
+    tool_nearest: np.ndarray | None = None  # the obstacle point nearest the tool, m
 
 
 NOTHING_MONITORED = MonitoredPoints()
@@ -94,7 +100,8 @@ class SeparationStage:
         spheres = np.flatnonzero(seen[:-1])
         self.points = MonitoredPoints(spheres, normals[spheres],
                                       normals[-1] if seen[-1] else None, gaps[spheres],
-                                      float(gaps[-1]))
+                                      float(gaps[-1]), nearest[spheres],
+                                      nearest[-1] if seen[-1] else None)
         robot_speed = self.toward_speed(frame, u_prev)
         return self.ssm.step(t, separation, self.person_speed(obstacles, nearest[i],
                                                                    robot_point), robot_speed)
@@ -114,18 +121,62 @@ class SeparationStage:
             return None
         return motion.approach_speed(robot_point)
 
-    def toward_speed(self, frame: ControlFrame, u: np.ndarray) -> float:
-        """Largest speed (m/s) of a monitored robot point toward its nearest obstacle point
-        under the joint velocity u (0 when none is monitored)."""
+    def toward_speed(self, frame: ControlFrame, u: np.ndarray,
+                     obstacles: ObstacleSet | None = None, horizon: float = 0.0) -> float:
+        """Largest speed (m/s) of a monitored robot point (every control sphere with an
+        obstacle point within ``ssm.monitor_range``, and the tool) toward its nearest
+        obstacle point under the joint velocity u (0 when none is monitored). With a
+        ``horizon`` T (s) and tracked velocities, also toward where that point goes:
+        o + v tau for tau = T/2 and T, v the velocity of the track that owns o (zero when
+        no confirmed track does)."""
         pts = self.points
         speeds = [0.0]
         if len(pts.spheres):
             grads = distance_gradients(frame.world_jacobian, frame.support_mask,
                                        frame.centres, pts.spheres, pts.normals)
             speeds.append(float((grads @ u).max()))
+        tool_v = frame.jacobian[:3] @ u
         if pts.tool_normal is not None:
-            speeds.append(float(pts.tool_normal @ (frame.jacobian[:3] @ u)))
+            speeds.append(float(pts.tool_normal @ tool_v))
+        for normals, tool_normal in self._predicted_normals(frame, obstacles, horizon):
+            if len(pts.spheres):
+                grads = distance_gradients(frame.world_jacobian, frame.support_mask,
+                                           frame.centres, pts.spheres, normals)
+                speeds.append(float((grads @ u).max()))
+            if tool_normal is not None:
+                speeds.append(float(tool_normal @ tool_v))
         return max(speeds)
+
+    def _predicted_normals(self, frame: ControlFrame, obstacles: ObstacleSet | None,
+                           horizon: float) -> list[tuple[np.ndarray, np.ndarray | None]]:
+        """Unit vectors from each monitored sphere centre (and the tool) toward its nearest
+        obstacle point moved by its track's velocity over tau = T/2 and T."""
+        pts = self.points
+        motion = None if obstacles is None else obstacles.motion
+        if horizon <= 0.0 or not isinstance(motion, ObstacleMotion):
+            return []
+        origins = frame.centres[pts.spheres]
+        nearest = pts.nearest
+        if pts.tool_nearest is not None:
+            origins = np.vstack([origins, frame.tool_position[None]])
+            nearest = np.vstack([nearest, pts.tool_nearest[None]])
+        if not len(nearest):
+            return []
+        owner = motion.velocity_near(nearest)
+        tc = self.cfg.tracking
+        known = (owner.track_id >= 0) & (owner.distance <= tc.voxel_size + tc.cluster_radius)
+        velocity = np.where(known[:, None], np.nan_to_num(owner.velocity), 0.0)
+        if not velocity.any():
+            return []
+        out = []
+        for tau in (0.5 * horizon, horizon):
+            toward = nearest + tau * velocity - origins
+            normals = toward / np.maximum(np.linalg.norm(toward, axis=1), 1e-9)[:, None]
+            if pts.tool_nearest is not None:
+                out.append((normals[:-1], normals[-1]))
+            else:
+                out.append((normals, None))
+        return out
 
     def evasion(self, frame: ControlFrame, theta: np.ndarray,
                 e_o: np.ndarray) -> np.ndarray | None:

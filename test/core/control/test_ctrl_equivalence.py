@@ -112,7 +112,7 @@ def test_escape_closed_loop_is_the_same_by_both_paths(robot, profile):
     assert any(a.escape is not None and a.escape.rotation > 0.0 for a, _ in pairs)
 
 
-@pytest.mark.parametrize('evade', [True, False], ids=['evasive-stop', 'protective-stop'])
+@pytest.mark.parametrize('evade', [True, False], ids=['evading', 'protective-stop'])
 def test_ssm_closed_loop_is_the_same_by_both_paths(robot, profile, evade):
     """A hand 0.16 m from the tool for 1.2 s, then gone: stop (evading or not), hold,
     resume."""
@@ -127,6 +127,5 @@ def test_ssm_closed_loop_is_the_same_by_both_paths(robot, profile, evade):
                      **{'ssm.enabled': True, 'ssm.evade_in_stop': evade})
     assert_same_outputs(pairs)
     statuses = {a.status for a, _ in pairs}
-    assert ControllerStatus.PROTECTIVE_STOP in statuses
-    if evade:
-        assert any('evading' in a.reason for a, _ in pairs)
+    stop = ControllerStatus.EVADING if evade else ControllerStatus.PROTECTIVE_STOP
+    assert stop in statuses

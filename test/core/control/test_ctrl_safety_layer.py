@@ -93,9 +93,9 @@ def test_nobody_in_range_is_clear_at_full_speed(robot, profile):
 
 
 def test_a_person_close_to_the_tool_makes_a_protective_stop_then_resume(robot, profile):
-    """The standard's stop (evade_in_stop false). A hand 0.15 m from the tool (below S_p):
-    the arm ramps to rest within the acceleration limit and holds; the hand leaves: after
-    the hold time the arm resumes and finishes its task."""
+    """The standard's stop (evade_in_stop false, the default). A hand 0.15 m from the tool
+    (below S_p): every joint comes to rest within ssm.stop_time and holds; the hand leaves:
+    after the hold time the arm resumes and finishes its task."""
     here = {'near': True}
     ctrl0 = controller(robot, profile)
     tool0 = Sim(ctrl0).step().frame.tool_position
@@ -104,7 +104,8 @@ def test_a_person_close_to_the_tool_makes_a_protective_stop_then_resume(robot, p
     def cloud(t):
         return blob(person, seed=int(t * 30)) if here['near'] else np.zeros((0, 3))
 
-    ctrl, sim = _monitored(robot, profile, cloud, **{'ssm.evade_in_stop': False})
+    ctrl, sim = _monitored(robot, profile, cloud)
+    assert not ctrl.cfg.ssm.evade_in_stop
     # move first, so there is something to stop: a goal 0.1 m away
     ctrl.set_goal(tool0 + np.array([0.0, 0.0, 0.1]), np.eye(3))
     here['near'] = False
@@ -115,12 +116,17 @@ def test_a_person_close_to_the_tool_makes_a_protective_stop_then_resume(robot, p
     outs = sim.run(1.0)
     stop = [o for o in outs if o.status is ControllerStatus.PROTECTIVE_STOP]
     assert stop, [o.status.name for o in outs[::50]]
-    accel = ctrl.limits.max_acceleration * DT
     every = sim.outputs
     first = every.index(stop[0])
     assert first > 0
+    u0 = every[first - 1].u
+    rate = np.maximum(ctrl.limits.max_acceleration, np.abs(u0) / ctrl.cfg.ssm.stop_time)
     for before, after in zip(every[first - 1:], every[first:], strict=False):
-        assert np.all(np.abs(after.u - before.u) <= accel + 1e-12)
+        assert np.all(np.abs(after.u) <= np.abs(before.u) + 1e-12)  # never speeds up
+        assert np.all(np.abs(after.u - before.u) <= rate * DT + 1e-12)
+    at_rest = ctrl.cfg.ssm.stop_time / DT + 1
+    assert all(not o.u.any() for o in every[first + int(at_rest):])
+    assert all(o.status is ControllerStatus.PROTECTIVE_STOP for o in stop)
     assert np.abs(outs[-1].u).max() == 0.0
     assert outs[-1].ssm.separation <= outs[-1].ssm.protective_distance
     held = tool_of(sim)
@@ -140,7 +146,7 @@ def test_a_person_close_to_the_tool_makes_a_protective_stop_then_resume(robot, p
 
 
 def test_in_an_evasive_stop_the_arm_gives_way_and_never_moves_toward_the_hand(robot, profile):
-    """evade_in_stop (the default): the task stops, every point near the hand backs away.
+    """evade_in_stop (opt-in, EVADING): the task stops, every point near the hand backs away.
     A hand that comes to 0.1 m from the tool: the arm gives way, the separation grows, no
     monitored point moves toward the hand faster than evade_toward_speed (plus what the
     acceleration limit needs to brake the task motion), and the command stays within the
@@ -152,11 +158,12 @@ def test_in_an_evasive_stop_the_arm_gives_way_and_never_moves_toward_the_hand(ro
     def cloud(t):
         return np.zeros((0, 3)) if state['hand'] is None else blob(state['hand'], seed=int(t * 30))
 
-    ctrl, sim = _monitored(robot, profile, cloud)
+    ctrl, sim = _monitored(robot, profile, cloud, **{'ssm.evade_in_stop': True})
     sim.run(0.2)
     state['hand'] = tool0 + np.array([0.0, -0.16, 0.0])
     outs = sim.run(1.5)
-    stops = [o for o in outs if o.status is ControllerStatus.PROTECTIVE_STOP]
+    assert not any(o.status is ControllerStatus.PROTECTIVE_STOP for o in outs)
+    stops = [o for o in outs if o.status is ControllerStatus.EVADING]
     assert len(stops) >= 0.5 * len(outs)  # until the arm has backed off beyond S_p
     assert all('evading' in o.reason for o in stops)
     seps = [o.ssm.separation for o in stops]
@@ -247,3 +254,40 @@ def test_escape_turns_the_reaction_away_from_a_fast_head_on_obstacle(robot, prof
     normal = esc - (esc @ unit_v) * unit_v
     assert np.linalg.norm(normal) > 0.3 * np.linalg.norm(esc)
     assert esc @ f_r > 0.0  # never toward the obstacle
+
+
+def test_evading_counts_where_a_tracked_person_goes(robot, profile):
+    """The evasion's cap looks at where each tracked obstacle point goes over the stopping
+    time, not only where it is: a tool moving along a person's path (perpendicular to the
+    person now) approaches the person's predicted position."""
+    ctrl, sim = _monitored(robot, profile, None, **{'ssm.evade_in_stop': True})
+    frame = sim.step().frame
+    tool = frame.tool_position
+    obs = None
+    for k in range(10):  # a person's hand passing at 1.2 m/s along +x, 0.3 m beside the tool
+        t = k / 30.0
+        obs = ctrl.observe(blob(tool + np.array([-0.4 + 1.2 * t, -0.3, 0.0]), seed=k), t)
+    assert obs.motion.velocity_near(tool + np.array([-0.04, -0.3, 0.0])).track_id[0] >= 0
+    ctrl.separation.monitor(frame, np.vstack([frame.centres, tool[None]]), obs, 0.3,
+                            np.zeros(ctrl.n))
+    u = np.linalg.pinv(frame.jacobian[:3]) @ np.array([0.1, 0.0, 0.0])  # the tool along +x
+    now = ctrl.separation.toward_speed(frame, u)
+    ahead = ctrl.separation.toward_speed(frame, u, obs, ctrl.cfg.ssm.stop_time)
+    assert ahead > now + 0.03, (now, ahead)
+    assert ctrl.separation.toward_speed(frame, u, obs, 0.0) == now
+
+
+def test_evading_on_stale_obstacle_data_keeps_the_reduced_speed(robot, profile):
+    """Obstacle data older than safety.obstacle_timeout ('slow') scales every motion by
+    reduced_tool_speed / max_tool_speed: the evasion too."""
+    ctrl, sim = _monitored(robot, profile, None, **{'ssm.evade_in_stop': True})
+    tool = sim.step().frame.tool_position
+    obs = ctrl.observe(blob(tool + np.array([0.0, -0.16, 0.0])), 0.0)
+    cfg = ctrl.cfg
+    factor = cfg.safety.reduced_tool_speed / cfg.limits.max_tool_speed
+    sim.t = cfg.safety.obstacle_timeout + 0.05
+    outs = [sim.step(obstacles=obs) for _ in range(300)]
+    assert all(o.flags & StatusFlags.OBSTACLE_STALE for o in outs)
+    assert all(o.status is ControllerStatus.EVADING for o in outs), outs[-1].status
+    top = max(float(np.max(np.abs(o.u) / ctrl.limits.max_velocity)) for o in outs)
+    assert 0.0 < top <= factor + 1e-9, (top, factor)
