@@ -23,7 +23,7 @@ import numpy as np
 from ._plots import save_figure
 
 COLOURS = {'none': 'tab:gray', 'paper': 'tab:blue', 'paper_escape': 'tab:orange',
-           'full': 'tab:green'}
+           'full': 'tab:green', 'full_evade': 'tab:olive'}
 
 
 def plot_summary(rows: Sequence[Mapping[str, Any]], variants: Sequence[str],

@@ -1,4 +1,5 @@
-"""The safety variants of dia10-eval: none, paper, paper_escape and full, as scenario overrides.
+"""The safety variants of dia10-eval: none, paper, paper_escape, full and full_evade, as
+scenario overrides (full: the standard's protective stop; full_evade: the opt-in evasion).
 
 Each variant switches the controller's layers on or off through its parameters (the
 controller section, core/config/controller.py) and, for paper_escape, the occlusion
@@ -16,7 +17,7 @@ from dia10_avoidance.core.config.sections import SECTIONS
 
 from ..sim.scenario import Scenario
 
-VARIANT_NAMES = ('none', 'paper', 'paper_escape', 'full')
+VARIANT_NAMES = ('none', 'paper', 'paper_escape', 'full', 'full_evade')
 # What each variant sets: (avoidance on, controller overrides). The keys are the contract
 # with the controller's safety wiring (core/config/controller.py).
 VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {
@@ -28,7 +29,11 @@ VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {
                             'ee_yield.enabled': True, 'ee_yield.links': True,
                             'obstacles.min_points': 5}),
     'full': (True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True,
-                    'ee_yield.links': True, 'obstacles.min_points': 5}),
+                    'ee_yield.links': True, 'obstacles.min_points': 5,
+                    'ssm.evade_in_stop': False}),
+    'full_evade': (True, {'escape.enabled': True, 'ssm.enabled': True,
+                          'ee_yield.enabled': True, 'ee_yield.links': True,
+                          'obstacles.min_points': 5, 'ssm.evade_in_stop': True}),
 }
 # What each variant sets in the cloud_filter section (core/config/perception.py): occlusion
 # shadows (core/perception/occlusion.py, docs/perception.md) for paper_escape, in the scenarios
@@ -54,6 +59,7 @@ TUNING: dict[str, dict[str, Any]] = {
     # docs/evaluation.md ('Tuning'); the profiles keep theirs until a live cell has run these.
     'paper_escape': {'ee_yield.max_offset': 0.4, 'ee_yield.link_speed': 0.7},
     'full': {'ee_yield.max_offset': 0.4, 'ee_yield.link_speed': 0.7},
+    'full_evade': {'ee_yield.max_offset': 0.4, 'ee_yield.link_speed': 0.7},
 }
 
 

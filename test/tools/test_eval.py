@@ -110,10 +110,12 @@ def test_suite_reaches_close_no_faster_than_the_walking_speed(path):
 
 def test_variant_overrides_are_gated_by_the_controller_keys():
     everything = {'escape.enabled', 'ssm.enabled', 'ee_yield.enabled', 'ee_yield.links',
-                  'obstacles.min_points'}
+                  'obstacles.min_points', 'ssm.evade_in_stop'}
     assert va.variant_overrides('full', everything, {}) == (
         True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True,
-               'ee_yield.links': True, 'obstacles.min_points': 5})
+               'ee_yield.links': True, 'obstacles.min_points': 5,
+               'ssm.evade_in_stop': False})
+    assert va.variant_overrides('full_evade', everything, {})[1]['ssm.evade_in_stop'] is True
     assert va.variant_overrides('none', everything, {})[0] is False
     # a layer the controller does not have is off already; a variant that needs it fails
     assert va.variant_overrides('paper', {'ee_yield.enabled'}, {}) == (
