@@ -113,7 +113,7 @@ def test_a_crowd_concatenates_people_and_its_clearance_to_the_robot_is_exact(rob
 def test_approach_speed_counts_the_robot_moving_toward_a_person():
     def caps(x):
         a = np.array([[x, 0.0, 0.0], [0.0, 5.0, 0.0]])
-        return CapsuleSet(a, a + [0.0, 0.0, 0.2], np.array([0.05, 0.05]))
+        return CapsuleSet(a, a + np.array([0.0, 0.0, 0.2]), np.array([0.05, 0.05]))
 
     person = CapsuleSet(np.array([[1.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 1.0]]),
                         np.array([0.1]))
