@@ -31,6 +31,8 @@ bag_player:
     loop: false
     restamp: false               # stamps stay as recorded: cloud_filter matches joint
                                  # states to clouds by stamp, both from the bag
+    publish_clock: true          # the bag's time on /clock: the controller (use_sim_time)
+                                 # ages each cloud from its recorded capture stamp
     wait_for_subscribers: 1      # every replayed topic has a subscriber, then play
     wait_timeout: 30.0           # s
     exit_when_done: true
@@ -49,6 +51,7 @@ cloud_filter:
 
 controller:
   ros__parameters:
+    use_sim_time: true           # the bag's /clock: recorded stamps are not hours old
     goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1
     goal_orientation: [0.0, 0.0, 0.0, 1.0]
     topics:

@@ -17,7 +17,8 @@ cloud is dropped and counted):
 
 Publishes the obstacle points (PointCloud2 x y z float32, base frame, the source image's
 stamp) on ``points_topic``. With several inputs, each cloud is fused with the newest
-filtered cloud of every other input not older than ``fusion_max_age``. RViz markers of the
+filtered cloud of every other input not older than ``fusion_max_age``, and stamped with
+the oldest capture among them. RViz markers of the
 padded spheres or capsules go to ``markers_topic`` at ``markers_rate``; /diagnostics
 (diagnostic_msgs/DiagnosticArray) reports points in, removed as body, removed as out of
 range, capped, out, the processing time and every dropped input by reason (a malformed
@@ -196,11 +197,13 @@ class CloudFilter(Node):
         else:
             result = self.filter.apply(points, geometry)
         out = result.points
+        out_stamp = msg.header.stamp
         if self.fusion.sources > 1:
             others = self.fusion.update(source, stamp, out)
             if others:  # overlapping views merge in the voxel grid; cap again
                 out = self.filter.apply(np.concatenate([out, *others]), geometry).points
-        self.pub.publish(xyz_to_cloud(out, self.frame_id, msg.header.stamp))
+                out_stamp = ns_to_stamp(self.fusion.oldest_ns)  # its oldest input's capture
+        self.pub.publish(xyz_to_cloud(out, self.frame_id, out_stamp))
         self.geometry, self.geometry_stamp = geometry, msg.header.stamp
         c = result.counts
         with self._counters_lock:

@@ -3,7 +3,10 @@
 The control loop runs in its own thread on absolute monotonic deadlines (``rate_hz``,
 optionally SCHED_FIFO with ``realtime_priority``). It takes the newest joint_states itself
 each cycle (the controlled joints picked by name); ROS callbacks only hand over the newest
-obstacles/points (PointCloud2 in the base frame, grouped and indexed once per cloud) and
+obstacles/points (PointCloud2 in the base frame, grouped and indexed once per cloud, timed
+by its header.stamp: the depth image's capture, mapped onto the loop's monotonic clock
+through the node's clock, so use_sim_time with a bag's /clock; a stamp more than
+safety.stamp_future_tolerance ahead or safety.max_stamp_age behind is dropped and counted) and
 goal_pose (PoseStamped in the base frame, reached along a smooth path). Each cycle it steps
 the core ReactiveController and publishes the joint velocity command
 (std_msgs/Float64MultiArray, rad/s, in robot.controlled_joints order) on
@@ -12,7 +15,7 @@ forward_velocity_controller/commands.
 Status (std_msgs/Int8 on ~/status, on change and at ``status_rate_hz``): 0 normal,
 1 avoiding, 2 decelerating near a singularity, 3 at a joint limit, 4 obstacle data stale,
 5 joint state stale, 6 paused, 7 halted, 8 protective stop, 9 speed reduced (SSM), 10
-escaping. Services: ~/pause (std_srvs/SetBool: true pauses,
+escaping, 11 evading (SSM, opt-in). Services: ~/pause (std_srvs/SetBool: true pauses,
 false resumes from pause or halt) and ~/stop (std_srvs/Trigger: halt, latched). Safe
 behaviour: joint state older than safety.joint_state_timeout_cycles cycles, or not
 finite, gives a zero command; obstacle data older than safety.obstacle_timeout (or none yet)
@@ -48,10 +51,17 @@ from visualization_msgs.msg import MarkerArray
 from dia10_avoidance.core.config.controller import ControllerConfig
 from dia10_avoidance.core.config.profile import urdf_xml
 from dia10_avoidance.core.control.controller import ControlOutput, ReactiveController
+from dia10_avoidance.core.control.inputs import capture_time
 from dia10_avoidance.core.control.loop_timing import loop_timing
 from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix
-from dia10_avoidance.io.messages import JointPicker, MessageError, cloud_to_xyz, take_newest
+from dia10_avoidance.io.messages import (
+    JointPicker,
+    MessageError,
+    cloud_to_xyz,
+    stamp_to_ns,
+    take_newest,
+)
 
 from ._controller_messages import (
     control_markers,
@@ -96,8 +106,11 @@ class Controller(Node):
         self._theta: tuple[np.ndarray, float] | None = None
         self._obstacles: ObstacleSet | None = None
         self._requests: deque = deque()
-        self.dropped = {'joint_states': 0, 'obstacles': 0, 'goal': 0}
+        self.dropped = {'joint_states': 0, 'obstacles': 0, 'obstacle_stamp': 0, 'goal': 0}
         self.cloud_ms: deque[float] = deque(maxlen=300)  # arrival to hand-over, per cloud
+        # capture (the depth image's stamp) to the first command that used it, per cloud
+        self.capture_ms: deque[float] = deque(maxlen=300)
+        self._used: ObstacleSet | None = None
         self._yield_until = 0.0  # monotonic s: the current callback job stops yielding then
         self._last_out: ControlOutput | None = None
         self._last_status: int | None = None
@@ -191,6 +204,16 @@ class Controller(Node):
         self._yield_until = now + _YIELD_BUDGET
         pause = self._yield_to_loop  # the loop runs between the pieces of this work
         pause()
+        safety = self.cfg.safety
+        captured = capture_time(stamp_to_ns(msg.header.stamp),
+                                self.get_clock().now().nanoseconds, now,
+                                safety.stamp_future_tolerance, safety.max_stamp_age)
+        if captured.time is None:  # a clock out of step, or a bag without use_sim_time
+            with self._lock:
+                self.dropped['obstacle_stamp'] += 1
+            self.get_logger().warning(f'dropped an obstacle cloud: {captured.reason}',
+                                      throttle_duration_sec=1.0)
+            return
         try:
             if msg.header.frame_id not in ('', self.base_frame):
                 raise MessageError(f'frame {msg.header.frame_id!r} is not {self.base_frame!r}')
@@ -201,8 +224,9 @@ class Controller(Node):
             self.get_logger().warning(f'dropped an obstacle cloud: {exc}',
                                       throttle_duration_sec=1.0)
             return
-        # grouped and indexed once per cloud (and tracked, when escape or SSM is on)
-        built = self.ctrl.observe(points, now, pause)
+        # grouped and indexed once per cloud (and tracked, when escape or SSM is on), at
+        # its capture time: age, staleness and the tracker's time steps follow the camera
+        built = self.ctrl.observe(points, captured.time, pause)
         with self._lock:
             self._obstacles = built
         self.cloud_ms.append((time.monotonic() - now) * 1e3)
@@ -275,6 +299,9 @@ class Controller(Node):
         cmd = self._cmd
         cmd.data = array.array('d', out.u.tobytes())
         self.cmd_pub.publish(cmd)
+        if obstacles is not None and obstacles is not self._used:
+            self._used = obstacles
+            self.capture_ms.append((time.monotonic() - obstacles.time) * 1e3)
         code = int(out.status)
         if code != self._last_status or now >= self._next_status:
             self.status_pub.publish(Int8(data=code))
@@ -324,6 +351,10 @@ class Controller(Node):
         level, message = cycle_values(out, values)
         if self.cloud_ms:
             values['obstacles.handover_max_ms'] = max(self.cloud_ms)
+        if self.capture_ms:
+            p50, p99 = np.percentile(np.array(self.capture_ms), [50.0, 99.0])
+            values['obstacles.capture_to_command_p50_ms'] = float(p50)
+            values['obstacles.capture_to_command_p99_ms'] = float(p99)
         if obstacles is not None:
             values['obstacles.count'] = len(obstacles)
             values['obstacles.points'] = obstacles.count

@@ -11,8 +11,10 @@ configured from the same profile sections, on a simulated clock:
   the joint state of t_c (Steps 1-6; the cloud_filter section; several cameras fused as
   cloud_filter does) -> :meth:`ReactiveController.observe` (controller.obstacles);
 - pipeline latency: a frame's obstacles reach the controller at t_c + latency (default one
-  camera period, ``pipeline.latency``), and their ``time`` is that arrival, as in the
-  controller node;
+  camera period, ``pipeline.latency``), and their ``time`` is the capture t_c (fused
+  frames: their oldest input's), as in the controller node, which times a cloud by its
+  stamp; the summary's ``pipeline.capture_to_command_ms`` is t - t_c at the first cycle
+  that uses each frame (p50, p99);
 - control (controller.rate_hz, 500 Hz): :meth:`ReactiveController.step` with the joint
   state of this instant -> :class:`JointIntegrator` (theta_dot = u, eq. 1; the mock_robot
   section: velocity limits, watchdog).
@@ -198,12 +200,13 @@ class ScenarioRunner:
         log.points_out += int(out.shape[0])
         return out
 
-    def _perceive(self, index: int, t_c: float, q: np.ndarray,
-                  arrival: float) -> tuple[np.ndarray, float]:
+    def _perceive(self, index: int, t_c: float, q: np.ndarray) -> tuple[np.ndarray, float]:
         w = time.perf_counter()
         pts = self.capture(index, t_c, q)
-        # as the controller node's cloud callback does (with the tracker when it is on)
-        obstacles = self.ctrl.observe(pts, arrival)
+        captured = self.fusion.oldest_ns * 1e-9 if self.fusion.sources > 1 else t_c
+        # as the controller node's cloud callback does (with the tracker when it is on):
+        # timed by the capture, not the arrival
+        obstacles = self.ctrl.observe(pts, captured)
         return obstacles, time.perf_counter() - w
 
     def run(self) -> RunResult:
@@ -228,11 +231,12 @@ class ScenarioRunner:
         evaluated = np.zeros(steps, dtype=bool)
         last_clearance = -math.inf
         stop = _StopWatch()
+        ages: list[float] = []  # capture to the first command that uses it, s
         wall0 = time.perf_counter()
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix='perception') as worker:
             def submit(i: int, t_c: float) -> tuple[float, Future]:
                 arrival = t_c + sc.latency(self.cameras[i])
-                return arrival, worker.submit(self._perceive, i, t_c, self.q.copy(), arrival)
+                return arrival, worker.submit(self._perceive, i, t_c, self.q.copy())
 
             for k in range(steps):
                 t = k * dt
@@ -242,6 +246,8 @@ class ScenarioRunner:
                 arrived, newest = frames.arrived(t)
                 if arrived:
                     obstacles = newest
+                    if newest is not None:
+                        ages.append(t - newest.time)
                 # 3. control with the joint state of this instant
                 theta = drive.theta.copy()
                 out = ctrl.step(theta, obstacles, t, t)
@@ -269,6 +275,7 @@ class ScenarioRunner:
         wall = time.perf_counter() - wall0
         summary = summarise(series, sc, model, self._final_target())
         summary['pipeline'] = self._pipeline_summary()
+        summary['pipeline']['capture_to_command_ms'] = _percentiles(ages)
         summary['protective_stop'] = stop.summary(dt)
         summary['performance'] = {
             'wall_s': wall, 'real_time_factor': sc.duration / wall if wall > 0 else math.inf,
@@ -319,6 +326,14 @@ class _StopWatch:
     def summary(self, dt: float) -> dict[str, Any]:
         return {'duration_s': len(self.speeds) * dt,
                 'max_approach_speed_m_s': max(self.speeds, default=0.0)}
+
+
+def _percentiles(ages: list[float]) -> dict[str, float]:
+    """p50 and p99 of ages (s) in ms (NaN without any)."""
+    if not ages:
+        return {'p50': math.nan, 'p99': math.nan}
+    p50, p99 = np.percentile(np.array(ages) * 1e3, [50.0, 99.0])
+    return {'p50': float(p50), 'p99': float(p99)}
 
 
 def run_scenario(scenario: Scenario) -> RunResult:

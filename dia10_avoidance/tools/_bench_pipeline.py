@@ -260,7 +260,8 @@ def _results(args, result: dict, probe, rec, profile) -> dict[str, Any]:
         rec.start_ns = span[0]
         t = timing(rec, span[0], (span[1] - span[0]) / NS, cam.rate_hz if cam else None)
         out.update({k: t[k] for k in ('rates_hz', 'controller_loop', 'controller_status_share',
-                                      'camera_share', 'perception') if k in t})
+                                      'camera_share', 'perception', 'obstacle_age_ms')
+                    if k in t})
         out['verdict'], out['realtime_ok'] = verdict(
             out['controller_loop'], out['controller_status_share'], out.get('camera_share'),
             result['cpu'].get('machine_busy'))
@@ -288,6 +289,11 @@ def _report_lines(out: dict[str, Any]) -> list[str]:
              f'({"ok" if ok else "MISS"}: targets p50 <= 15 ms, p99 <= 30 ms); obstacle '
              f'gone -> NORMAL p50 {out["clear_ms"]["p50"]:.1f} ms; capture -> filtered cloud '
              f'p50 {out["cloud_ms"]["p50"]:.1f} ms']
+    age = out.get('obstacle_age_ms', {})
+    if age.get('capture_to_command_p50') is not None:
+        lines.append('every cloud, capture (its stamp) -> first command that used it, as the '
+                     f'controller measures it: p50 {age["capture_to_command_p50"]:.1f} ms, '
+                     f'p99 {age["capture_to_command_p99"]:.1f} ms')
     rates = {k: v for k, v in out.get('rates_hz', {}).items() if v is not None}
     if rates:
         lines.append('rates: ' + ', '.join(f'{k} {v:.1f} Hz' for k, v in rates.items()))

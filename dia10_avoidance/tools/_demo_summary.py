@@ -179,7 +179,13 @@ def timing(rec: Recording, start: int, duration: float,
         'at_controller_p50': float(np.median(ages)) if ages.size else None,
         'at_controller_max': float(ages.max()) if ages.size else None,
         'cloud_arrival_p50': float(np.median(cloud_age)) if cloud_age.size else None,
-        'cloud_arrival_p99': float(np.percentile(cloud_age, 99)) if cloud_age.size else None}
+        'cloud_arrival_p99': float(np.percentile(cloud_age, 99)) if cloud_age.size else None,
+        # the controller's own figures over its last clouds: capture (the depth image's
+        # stamp) to the first command that used each
+        'capture_to_command_p50': _finite(_diag_float(
+            ctrl, 'obstacles.capture_to_command_p50_ms')),
+        'capture_to_command_p99': _finite(_diag_float(
+            ctrl, 'obstacles.capture_to_command_p99_ms'))}
     return out
 
 
@@ -259,6 +265,9 @@ def format_timing(s: dict[str, Any]) -> list[str]:
     if age.get('cloud_arrival_p50') is not None:
         parts.append(f'capture to filtered cloud p50 {age["cloud_arrival_p50"]:.1f} ms, p99 '
                      f'{age["cloud_arrival_p99"]:.1f} ms')
+    if age.get('capture_to_command_p50') is not None:
+        parts.append(f'capture to command p50 {age["capture_to_command_p50"]:.1f} ms, p99 '
+                     f'{age["capture_to_command_p99"]:.1f} ms')
     if age.get('at_controller_p50') is not None:
         parts.append(f'at the controller (1 Hz samples) p50 {age["at_controller_p50"]:.1f} '
                      f'ms, max {age["at_controller_max"]:.1f} ms')

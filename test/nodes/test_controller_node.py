@@ -16,7 +16,7 @@ from dia10_avoidance.core.config.profile import load_profile
 from dia10_avoidance.core.config.robot import DIA10_JOINTS, DIA10_START
 from dia10_avoidance.core.control.status import ControllerStatus as S
 from dia10_avoidance.core.model.control_points import ControlPoints
-from dia10_avoidance.io.messages import joint_state, xyz_to_cloud
+from dia10_avoidance.io.messages import joint_state, ns_to_stamp, xyz_to_cloud
 
 pytestmark = pytest.mark.ros
 CMD = 'forward_velocity_controller/commands'
@@ -43,11 +43,12 @@ class CloudFeed:
         self.pub = ros.publisher(PointCloud2, 'obstacles/points')
         self.points = np.zeros((0, 3)) if points is None else points
         self.node = ros.node
+        self.offset_ns = 0  # added to the stamp: a capture earlier (< 0) or later
         self.timer = ros.node.create_timer(1 / 30, self._tick)
 
     def _tick(self):
-        self.pub.publish(xyz_to_cloud(self.points, 'base_link',
-                                      self.node.get_clock().now().to_msg()))
+        stamp = self.node.get_clock().now().nanoseconds + self.offset_ns
+        self.pub.publish(xyz_to_cloud(self.points, 'base_link', ns_to_stamp(stamp)))
 
     def stop(self):
         self.timer.cancel()
@@ -164,6 +165,19 @@ def test_bad_input_is_dropped_non_finite_state_stops_at_once_node_runs_on(ros):
     # Picked right, the tool is at p0 and held there: no motion at all (a wrong pick would
     # put the measured tool elsewhere and the controller would drive toward p0).
     assert all(max(abs(v) for v in m.data) < 1e-3 for m in commands.wait_count(100))
+    # Camera time: clouds arriving on time (30 Hz) but captured 0.5 s ago (more than
+    # safety.obstacle_timeout) are stale; stamped from the future: dropped and counted.
+    feed.offset_ns = -500_000_000
+    status.wait(code_is(S.OBSTACLE_STALE), timeout=10.0, what='stale by the stamp')
+    feed.offset_ns = 1_000_000_000
+    diags.wait(lambda a: int((_controller_values(a) or {}).get('dropped.obstacle_stamp', 0))
+               > 0, timeout=10.0, what='future stamps counted')
+    assert 'in the future' in proc.output()
+    feed.offset_ns = 0
+    status.wait(code_is(S.NORMAL, S.AVOIDING), timeout=10.0, what='fresh again')
+    d = diags.wait(lambda a: 'obstacles.capture_to_command_p50_ms' in
+                   (_controller_values(a) or {}), timeout=10.0, what='capture-to-command')
+    assert 0.0 < float(_controller_values(d)['obstacles.capture_to_command_p50_ms']) < 1e3
     # Non-finite joint states (still arriving at 500 Hz): zero command and JOINT_STATE_STALE
     # at once, for that reason.
     state['msg'] = joint_state(names, positions * np.nan, stamp)
@@ -194,6 +208,13 @@ def test_bad_input_is_dropped_non_finite_state_stops_at_once_node_runs_on(ros):
     out = proc.output()
     assert 'SCHED_FIFO priority 10' in out  # granted or refused, it says so once
     assert out.count('SCHED_FIFO priority 10') == 1
+
+
+def _controller_values(array):
+    for st in array.status:
+        if st.name == 'controller: control loop':
+            return {kv.key: kv.value for kv in st.values}
+    return None
 
 
 def test_bad_or_unknown_parameter_stops_the_node_naming_it(ros):

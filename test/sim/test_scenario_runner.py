@@ -63,6 +63,11 @@ def test_frames_at_30_hz_and_obstacles_one_period_late(runs, short):
     late = run_scenario(short.variant(duration=0.2, pipeline={'latency': 0.1}))
     first = np.flatnonzero(late.series.status != ControllerStatus.OBSTACLE_STALE)[0]
     assert first == 50
+    # obstacle sets are timed by their capture: capture to the first command that uses
+    # each is the latency (up to one 2 ms cycle more)
+    age = with_av.summary['pipeline']['capture_to_command_ms']
+    assert 1e3 / 30 <= age['p50'] <= 1e3 / 30 + 2.0 and age['p99'] <= 1e3 / 30 + 2.0
+    assert 100.0 <= late.summary['pipeline']['capture_to_command_ms']['p50'] <= 102.0
 
 
 def test_clearance_is_the_true_capsule_distance(runs, short, robot):

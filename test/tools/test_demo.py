@@ -66,7 +66,9 @@ def test_timing_figures_from_the_recording():
         rec.diagnostics_history.setdefault('/sim_camera: sim camera', []).append(
             (stamp, {'frames_out': str(27 * k)}))
         rec.diagnostics_history.setdefault(_demo_record.LOOP_DIAGNOSTICS, []).append(
-            (stamp, {'loop.cycles': str(500 * k), 'obstacles.age_s': '0.02'}))
+            (stamp, {'loop.cycles': str(500 * k), 'obstacles.age_s': '0.02',
+                     'obstacles.capture_to_command_p50_ms': '41.5',
+                     'obstacles.capture_to_command_p99_ms': '70.25'}))
     rec.diagnostics = {k: v[-1][1] for k, v in rec.diagnostics_history.items()}
     t = _demo_summary.timing(rec, start, 10.0, camera_rate=30.0)
     assert t['controller_ready_s'] == pytest.approx(1.0)
@@ -80,8 +82,11 @@ def test_timing_figures_from_the_recording():
     assert t['camera_share'] == pytest.approx(0.9)
     assert t['obstacle_age_ms']['at_controller_p50'] == pytest.approx(20.0)
     assert t['obstacle_age_ms']['cloud_arrival_p50'] == pytest.approx(12.0)
+    assert t['obstacle_age_ms']['capture_to_command_p50'] == pytest.approx(41.5)
+    assert t['obstacle_age_ms']['capture_to_command_p99'] == pytest.approx(70.25)
     text = '\n'.join(_demo_summary.format_timing(t))
     assert 'from t = 1.00 s' in text and 'sim camera 27.0 Hz' in text
+    assert 'capture to command p50 41.5 ms, p99 70.2 ms' in text
 
 
 def test_profile_overrides_and_shipped_profiles(tmp_path):

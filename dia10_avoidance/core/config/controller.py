@@ -67,8 +67,15 @@ class SafetyConfig:
         5, 'joint state older than this many control cycles gives a zero command',
         low=1, high=1000)
     obstacle_timeout: float = param(
-        0.15, 'obstacle data older than this (or none yet) is stale', low=0.0,
-        low_open=True, high=10.0, unit='s')
+        0.15, "obstacle data whose capture (header.stamp, the depth image's) is older than "
+        'this, or none yet, is stale', low=0.0, low_open=True, high=10.0, unit='s')
+    stamp_future_tolerance: float = param(
+        0.02, "an obstacle cloud stamped more than this ahead of the node's clock is "
+        'rejected (clocks out of step)', low=0.0, high=1.0, unit='s')
+    max_stamp_age: float = param(
+        2.0, "an obstacle cloud stamped more than this before the node's clock is rejected "
+        '(a wrong clock, or a bag replayed without use_sim_time); between obstacle_timeout '
+        'and this it is taken and stale', low=0.0, low_open=True, high=3600.0, unit='s')
     stale_obstacle_action: str = param(
         'slow', 'with stale obstacle data: slow to reduced_tool_speed, or stop',
         choices=('slow', 'stop'))

@@ -149,10 +149,11 @@ class ReactiveController:
     # obstacle sets ----------------------------------------------------------------------------
     def observe(self, points: np.ndarray, t: float,
                 pause: Callable[[], None] | None = None) -> ObstacleSet:
-        """The obstacle set of one cloud (k x 3 points, base frame, m) that arrived at ``t``
-        (s, the clock of :meth:`step`): grouped and indexed (obstacles.py) and, when escape
-        or SSM is on, with the tracked velocities (``motion``). Call it from one thread, once
-        per cloud, in time order (a stamp that goes back restarts the tracker). ``pause`` is
+        """The obstacle set of one cloud (k x 3 points, base frame, m) captured at ``t``
+        (s, the clock of :meth:`step`: the camera's stamp, not the arrival): grouped and
+        indexed (obstacles.py) and, when escape or SSM is on, with the tracked velocities
+        (``motion``). Call it from one thread, once per cloud, in time order (a stamp that
+        goes back restarts the tracker; the same stamp again keeps its motion). ``pause`` is
         called between the pieces of the work (the node lets its control loop run there)."""
         obs = self.cfg.obstacles
         built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause,
@@ -172,6 +173,8 @@ class ReactiveController:
         if pause is not None:
             pause()
         if self.tracker.time is not None and float(t) <= self.tracker.time:
+            if float(t) == self.tracker.time:  # fused clouds can share their oldest stamp
+                return replace(built, motion=self.tracker.motion)
             self.tracker.reset()
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         self.tracker.update(pts, float(t))

@@ -8,6 +8,10 @@ obstacle data fresh, and what follows for the cycle.
   OBSTACLE_STALE, and by ``safety.stale_obstacle_action`` either every speed limit and the
   reference are scaled by ``reduced_tool_speed / max_tool_speed`` ('slow') or the arm ramps
   to rest ('stop'). The newest obstacle set, stale or not, still repels.
+
+An obstacle set's time is its capture time (the depth image's stamp, which depth_ingest and
+cloud_filter pass on), mapped onto the controller's clock by :func:`capture_time`, so its
+age counts perception, transport and any backlog, not only the time since it arrived.
 """
 
 from __future__ import annotations
@@ -41,6 +45,29 @@ class ObstacleInput:
 
 
 FRESH = ObstacleInput(StatusFlags.NONE, '', 1.0, False)
+
+
+@dataclass(frozen=True)
+class CaptureTime:
+    """A cloud's capture time on the controller's clock, or why its stamp is refused."""
+
+    time: float | None  # s, the clock of step(); None: refused
+    age: float  # s, the node's clock minus the stamp (negative: from the future)
+    reason: str = ''
+
+
+def capture_time(stamp_ns: int, clock_ns: int, now: float, future_tolerance: float,
+                 max_age: float) -> CaptureTime:
+    """The capture time of a cloud stamped ``stamp_ns`` (header.stamp, ns) received when the
+    stamps' clock reads ``clock_ns`` and the controller's clock ``now`` (s):
+    t_c = now - (clock - stamp), refused when the stamp is more than ``future_tolerance``
+    ahead of the clock or more than ``max_age`` behind it (s)."""
+    age = (int(clock_ns) - int(stamp_ns)) * 1e-9
+    if age < -future_tolerance:
+        return CaptureTime(None, age, f'stamp {-age:.3f} s in the future')
+    if age > max_age:
+        return CaptureTime(None, age, f'stamp {age:.3f} s old (more than {max_age:g} s)')
+    return CaptureTime(now - max(age, 0.0), age)
 
 
 def check_joints(theta: np.ndarray | None, theta_time: float | None, t: float, n: int,

@@ -36,10 +36,13 @@ def test_fusion_returns_the_other_inputs_fresh_clouds_only():
     fusion = CloudFusion(3, max_age_ns=100)
     a, b, c = (np.full((2, 3), float(k)) for k in range(3))
     assert fusion.update(0, 1000, a) == []
+    assert fusion.oldest_ns == 1000
     got = fusion.update(1, 1050, b)
     assert len(got) == 1 and got[0] is a
+    assert fusion.oldest_ns == 1000  # the fused cloud is as old as its oldest input
     got = fusion.update(2, 1120, c)  # a is 120 ns older: left out
     assert len(got) == 1 and got[0] is b
+    assert fusion.oldest_ns == 1050
     assert [id(p) for p in fusion.update(0, 1130, np.zeros((0, 3)))] == [id(b), id(c)]
     with pytest.raises(ValueError):
         fusion.update(3, 0, a)
