@@ -16,7 +16,10 @@ cloud is dropped and counted):
    their camera (``viewpoints``, core/perception/occlusion.py O1-O2), filtered with them again.
 
 Publishes the obstacle points (PointCloud2 x y z float32, base frame, the source image's
-stamp) on ``points_topic``. With several inputs, each cloud is fused with the newest
+stamp) on ``points_topic``, and, with ``monitor_range`` > 0, the speed and separation
+monitor's input on ``monitor_topic``: the same body removal, points out to ``monitor_range``
+on a coarse grid (``monitor_voxel_size``), capped at ``monitor_max_points`` (the nearest
+kept; core/perception/monitor_cloud.py). With several inputs, each cloud is fused with the newest
 filtered cloud of every other input not older than ``fusion_max_age``, and stamped with
 the oldest capture among them. RViz markers of the
 padded spheres or capsules go to ``markers_topic`` at ``markers_rate``; /diagnostics
@@ -28,6 +31,7 @@ cloud, a cloud in another frame, no joint state near the stamp, bad joint states
 from __future__ import annotations
 
 from functools import partial
+import sys
 import threading
 import time
 
@@ -41,12 +45,14 @@ from sensor_msgs.msg import JointState, PointCloud2
 from visualization_msgs.msg import Marker, MarkerArray
 
 from dia10_avoidance.core.config.perception import CloudFilterConfig
+from dia10_avoidance.core.config.ranges import check_node_profile, params_files
 from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.perception.body_filter import BodyFilter
 from dia10_avoidance.core.perception.body_geometry import BodyGeometry
 from dia10_avoidance.core.perception.cloud_fusion import CloudFusion
 from dia10_avoidance.core.perception.frame_counters import FrameCounters
 from dia10_avoidance.core.perception.joint_buffer import NS, JointBuffer
+from dia10_avoidance.core.perception.monitor_cloud import MonitorCloud
 from dia10_avoidance.core.perception.occlusion import filter_with_shadows
 from dia10_avoidance.io.messages import (
     JointPicker,
@@ -77,6 +83,8 @@ class CloudFilter(Node):
         super().__init__('cloud_filter')
         blas = _blas_threads.limit(1)  # small products: one thread (see _blas_threads)
         robot_cfg, cfg = declare_config(self, CloudFilterConfig)
+        # its ranges against the controller's in the same profile (core/config/ranges.py)
+        check_node_profile(params_files(sys.argv), 'cloud_filter', cfg)
         self.cfg: CloudFilterConfig = cfg
         self.frame_id = robot_cfg.base_frame
         model = robot_model(robot_cfg)
@@ -100,9 +108,18 @@ class CloudFilter(Node):
         self.joint_states_in = 0
         self.joint_states_rejected = 0
         self.fusion = CloudFusion(len(cfg.cloud_topics), int(cfg.fusion_max_age * NS))
+        # the monitor's coarse output out to monitor_range (core/perception/monitor_cloud.py)
+        self.monitor = (MonitorCloud(model, cfg.method, robot_cfg.sphere_spacing, cfg.padding,
+                                     cfg.monitor_range, cfg.monitor_voxel_size,
+                                     cfg.monitor_max_points)
+                        if cfg.monitor_range > 0.0 else None)
+        self.monitor_fusion = CloudFusion(len(cfg.cloud_topics), int(cfg.fusion_max_age * NS))
         self.geometry: BodyGeometry | None = None
         self.geometry_stamp = None
         self.pub = self.create_publisher(PointCloud2, cfg.points_topic, QoSProfile(depth=5))
+        self.monitor_pub = (self.create_publisher(PointCloud2, cfg.monitor_topic,
+                                                  QoSProfile(depth=5))
+                            if self.monitor is not None else None)
         self.marker_pub = self.create_publisher(MarkerArray, cfg.markers_topic, 2)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # One executor thread: a cloud callback first takes every joint state waiting in the
@@ -204,6 +221,7 @@ class CloudFilter(Node):
                 out = self.filter.apply(np.concatenate([out, *others]), geometry).points
                 out_stamp = ns_to_stamp(self.fusion.oldest_ns)  # its oldest input's capture
         self.pub.publish(xyz_to_cloud(out, self.frame_id, out_stamp))
+        monitored = self._publish_monitor(source, stamp, points, geometry, msg.header.stamp)
         self.geometry, self.geometry_stamp = geometry, msg.header.stamp
         c = result.counts
         with self._counters_lock:
@@ -211,7 +229,21 @@ class CloudFilter(Node):
                 (time.perf_counter() - t0) * 1e3, (now - stamp) / 1e6,
                 points_in=c.points_in, body=c.body,
                 out_of_range=c.out_of_range, capped=c.capped, points_out=out.shape[0],
-                pose_offset_s=found.offset_s)
+                monitor_points_out=monitored, pose_offset_s=found.offset_s)
+
+    def _publish_monitor(self, source: int, stamp: int, points: np.ndarray, geometry,
+                         msg_stamp) -> int:
+        """The monitor's output of one cloud (fused as the fields' points are); its count."""
+        if self.monitor is None:
+            return 0
+        out = self.monitor.apply(points, geometry).points
+        if self.monitor_fusion.sources > 1:
+            others = self.monitor_fusion.update(source, stamp, out)
+            if others:
+                out = self.monitor.apply(np.concatenate([out, *others]), geometry).points
+                msg_stamp = ns_to_stamp(self.monitor_fusion.oldest_ns)
+        self.monitor_pub.publish(xyz_to_cloud(out, self.frame_id, msg_stamp))
+        return int(out.shape[0])
 
     # outputs ------------------------------------------------------------------------------
     def _publish_markers(self) -> None:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import array
 from collections import deque
+from collections.abc import Callable
 import contextlib
 import gc
 import re
@@ -50,6 +51,7 @@ from visualization_msgs.msg import MarkerArray
 
 from dia10_avoidance.core.config.controller import ControllerConfig
 from dia10_avoidance.core.config.profile import urdf_xml
+from dia10_avoidance.core.config.ranges import check_node_profile, monitor_input, params_files
 from dia10_avoidance.core.control.controller import ControlOutput, ReactiveController
 from dia10_avoidance.core.control.inputs import capture_time
 from dia10_avoidance.core.control.loop_timing import loop_timing
@@ -90,13 +92,17 @@ class Controller(Node):
     def __init__(self) -> None:
         super().__init__('controller')
         robot_cfg, cfg = declare_config(self, ControllerConfig)
+        # its ranges against cloud_filter's in the same profile (core/config/ranges.py)
+        check_node_profile(params_files(sys.argv), 'controller', cfg)
         self.cfg: ControllerConfig = cfg
         self.base_frame = robot_cfg.base_frame
         model = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
                                             robot_cfg.tool_frame, robot_cfg.base_frame)
         q_template = model.neutral()
         q_template[model.joint_index(robot_cfg.joints)] = robot_cfg.start_configuration
-        self.ctrl = ReactiveController(model, cfg, robot_cfg.sphere_spacing, q_template)
+        # the monitor and the tracker on their own input out to its range, when they run
+        self.ctrl = ReactiveController(model, cfg, robot_cfg.sphere_spacing, q_template,
+                                       monitor_input=monitor_input(cfg))
         self.picker = JointPicker(robot_cfg.controlled_joints)
         self.period = 1.0 / cfg.rate_hz
         sys.setswitchinterval(_SWITCH_INTERVAL)
@@ -105,8 +111,10 @@ class Controller(Node):
         self._lock = threading.Lock()
         self._theta: tuple[np.ndarray, float] | None = None
         self._obstacles: ObstacleSet | None = None
+        self._monitor: ObstacleSet | None = None
         self._requests: deque = deque()
-        self.dropped = {'joint_states': 0, 'obstacles': 0, 'obstacle_stamp': 0, 'goal': 0}
+        self.dropped = {'joint_states': 0, 'obstacles': 0, 'monitor': 0, 'obstacle_stamp': 0,
+                        'goal': 0}
         self.cloud_ms: deque[float] = deque(maxlen=300)  # arrival to hand-over, per cloud
         # capture (the depth image's stamp) to the first command that used it, per cloud
         self.capture_ms: deque[float] = deque(maxlen=300)
@@ -137,6 +145,8 @@ class Controller(Node):
         self._joint_sub = self._state_node.create_subscription(
             JointState, self.resolve_topic_name(cfg.topics.joint_states), _never, 1)
         self.create_subscription(PointCloud2, cfg.topics.obstacles, self._on_cloud, 1)
+        if self.ctrl.monitor_input:
+            self.create_subscription(PointCloud2, cfg.topics.monitor, self._on_monitor, 1)
         self.create_subscription(PoseStamped, cfg.topics.goal, self._on_goal, 10)
         self.taken_subscriptions = (self._joint_sub,)  # counted by nodes/_liveness.py
         self.event_inputs = {self.resolve_topic_name(cfg.topics.goal)}
@@ -200,6 +210,22 @@ class Controller(Node):
             self.get_logger().info(f'callbacks: SCHED_FIFO priority {priority}')
 
     def _on_cloud(self, msg: PointCloud2) -> None:
+        built = self._receive(msg, 'obstacles', self.ctrl.observe)
+        if built is not None:
+            with self._lock:
+                self._obstacles = built
+
+    def _on_monitor(self, msg: PointCloud2) -> None:
+        built = self._receive(msg, 'monitor', self.ctrl.observe_monitor)
+        if built is not None:
+            with self._lock:
+                self._monitor = built
+
+    def _receive(self, msg: PointCloud2, what: str,
+                 observe: Callable[..., ObstacleSet]) -> ObstacleSet | None:
+        """One cloud, grouped and indexed (and tracked, when escape or SSM is on) at its
+        capture time: age, staleness and the tracker's time steps follow the camera. None:
+        dropped (a stamp out of range, a malformed cloud), counted and logged."""
         now = time.monotonic()
         self._yield_until = now + _YIELD_BUDGET
         pause = self._yield_to_loop  # the loop runs between the pieces of this work
@@ -211,25 +237,22 @@ class Controller(Node):
         if captured.time is None:  # a clock out of step, or a bag without use_sim_time
             with self._lock:
                 self.dropped['obstacle_stamp'] += 1
-            self.get_logger().warning(f'dropped an obstacle cloud: {captured.reason}',
+            self.get_logger().warning(f'dropped a {what} cloud: {captured.reason}',
                                       throttle_duration_sec=1.0)
-            return
+            return None
         try:
             if msg.header.frame_id not in ('', self.base_frame):
                 raise MessageError(f'frame {msg.header.frame_id!r} is not {self.base_frame!r}')
             points = cloud_to_xyz(msg)
         except MessageError as exc:
             with self._lock:
-                self.dropped['obstacles'] += 1
-            self.get_logger().warning(f'dropped an obstacle cloud: {exc}',
+                self.dropped[what] += 1
+            self.get_logger().warning(f'dropped a {what} cloud: {exc}',
                                       throttle_duration_sec=1.0)
-            return
-        # grouped and indexed once per cloud (and tracked, when escape or SSM is on), at
-        # its capture time: age, staleness and the tracker's time steps follow the camera
-        built = self.ctrl.observe(points, captured.time, pause)
-        with self._lock:
-            self._obstacles = built
+            return None
+        built = observe(points, captured.time, pause)
         self.cloud_ms.append((time.monotonic() - now) * 1e3)
+        return built
 
     def _yield_to_loop(self) -> None:
         if time.monotonic() < self._yield_until:
@@ -280,6 +303,7 @@ class Controller(Node):
         theta = self._theta
         with self._lock:
             obstacles = self._obstacles
+            monitor = self._monitor
             requests = list(self._requests)
             self._requests.clear()
         ctrl = self.ctrl
@@ -293,9 +317,9 @@ class Controller(Node):
             elif req[0] == 'halt':
                 ctrl.halt()
         if theta is None:
-            out = ctrl.step(None, obstacles, now)
+            out = ctrl.step(None, obstacles, now, monitor=monitor)
         else:
-            out = ctrl.step(theta[0], obstacles, now, theta[1])
+            out = ctrl.step(theta[0], obstacles, now, theta[1], monitor)
         cmd = self._cmd
         cmd.data = array.array('d', out.u.tobytes())
         self.cmd_pub.publish(cmd)
@@ -348,6 +372,7 @@ class Controller(Node):
         with self._lock:
             values.update({f'dropped.{k}': v for k, v in self.dropped.items()})
             obstacles = self._obstacles
+            monitor = self._monitor
         level, message = cycle_values(out, values)
         if self.cloud_ms:
             values['obstacles.handover_max_ms'] = max(self.cloud_ms)
@@ -359,6 +384,9 @@ class Controller(Node):
             values['obstacles.count'] = len(obstacles)
             values['obstacles.points'] = obstacles.count
             values['obstacles.age_s'] = obstacles.age(time.monotonic())
+        if monitor is not None:
+            values['monitor.points'] = monitor.count
+            values['monitor.age_s'] = monitor.age(time.monotonic())
         status = DiagnosticStatus(level=level, name='controller: control loop',
                                   hardware_id='controller', message=message,
                                   values=[KeyValue(key=k, value=text(v))
@@ -366,8 +394,9 @@ class Controller(Node):
         msg = DiagnosticArray(status=[status])
         if self.ctrl.ssm is not None:
             msg.status.append(ssm_status(out))
-        if self.ctrl.tracker is not None and obstacles is not None:
-            msg.status.append(tracking_status(out, obstacles))
+        tracked = monitor if self.ctrl.monitor_input else obstacles
+        if self.ctrl.tracker is not None and tracked is not None:
+            msg.status.append(tracking_status(out, tracked))
         msg.header.stamp = self.get_clock().now().to_msg()
         self._yield_to_loop()
         self.diag_pub.publish(msg)

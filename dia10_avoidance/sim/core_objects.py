@@ -11,11 +11,13 @@ from __future__ import annotations
 import numpy as np
 
 from dia10_avoidance.core.config.profile import urdf_xml
+from dia10_avoidance.core.config.ranges import check_ranges, monitor_input
 from dia10_avoidance.core.control.controller import ReactiveController
 from dia10_avoidance.core.model.joint_integrator import DriveLimits, JointIntegrator
 from dia10_avoidance.core.model.kinematics import RobotModel
 from dia10_avoidance.core.perception.body_filter import BodyFilter
 from dia10_avoidance.core.perception.depth_projection import DepthProjector
+from dia10_avoidance.core.perception.monitor_cloud import MonitorCloud
 
 from .scenario import Scenario
 from .scenario_cameras import CameraSpec
@@ -43,8 +45,10 @@ def build_controller(scenario: Scenario, model: RobotModel) -> ReactiveControlle
     r = scenario.profile.robot
     q_template = model.neutral()
     q_template[model.joint_index(r.joints)] = r.start_configuration
-    return ReactiveController(model, scenario.section('controller'), r.sphere_spacing,
-                              q_template)
+    cfg = scenario.section('controller')
+    check_ranges(cfg, scenario.section('cloud_filter'))  # as the nodes at start-up
+    return ReactiveController(model, cfg, r.sphere_spacing, q_template,
+                              monitor_input=monitor_input(cfg))
 
 
 def build_body_filter(scenario: Scenario, model: RobotModel) -> BodyFilter:
@@ -52,6 +56,15 @@ def build_body_filter(scenario: Scenario, model: RobotModel) -> BodyFilter:
     cf = scenario.section('cloud_filter')
     return BodyFilter(model, cf.method, scenario.profile.robot.sphere_spacing, cf.padding,
                       cf.influence_range, cf.voxel_size, cf.max_points)
+
+
+def build_monitor(scenario: Scenario, model: RobotModel) -> MonitorCloud | None:
+    """As nodes/cloud_filter.py: the monitor's output, None with monitor_range 0."""
+    cf = scenario.section('cloud_filter')
+    if cf.monitor_range <= 0.0:
+        return None
+    return MonitorCloud(model, cf.method, scenario.profile.robot.sphere_spacing, cf.padding,
+                        cf.monitor_range, cf.monitor_voxel_size, cf.monitor_max_points)
 
 
 def build_projector(scenario: Scenario, camera: CameraSpec) -> DepthProjector:

@@ -56,6 +56,7 @@ from .core_objects import (
     build_body_filter,
     build_controller,
     build_drive,
+    build_monitor,
     build_projector,
     robot_model,
     start_configuration,
@@ -109,8 +110,9 @@ class _FramesInFlight:
             self.pending.append((arrival, self.next, job))
             self.next += 1
 
-    def arrived(self, t: float) -> tuple[bool, ObstacleSet | None]:
-        """(whether a frame arrived by ``t``, the obstacles of the newest that did)."""
+    def arrived(self, t: float) -> tuple[bool, tuple | None]:
+        """(whether a frame arrived by ``t``, the (obstacles, monitor) sets of the newest
+        that did)."""
         arrived = [p for p in self.pending if p[0] <= t + _EPS]
         if not arrived:
             return False, None
@@ -142,6 +144,9 @@ class ScenarioRunner:
         # work area, which two threads must not share.
         self.perception_model = robot_model(scenario)
         self.filter = build_body_filter(scenario, self.perception_model)
+        # the monitor's own output out to its range, when the controller takes it
+        self.monitor = (build_monitor(scenario, self.perception_model)
+                        if self.ctrl.monitor_input else None)
         self.drive = build_drive(scenario, self.model, self.q)
         self.q[self.model.ctrl_q] = self.drive.theta
         self.cameras = scenario.cameras
@@ -151,6 +156,7 @@ class ScenarioRunner:
         self.rngs = [np.random.default_rng(s) for s in seeds]
         cf = scenario.section('cloud_filter')
         self.fusion = CloudFusion(len(self.cameras), round(cf.fusion_max_age * 1e9))
+        self.monitor_fusion = CloudFusion(len(self.cameras), round(cf.fusion_max_age * 1e9))
         # occlusion shadows (core/perception/occlusion.py): the viewpoints are the cameras'
         # poses, the extrinsics depth_ingest is given (cloud_filter.viewpoints in a live cell)
         self.occlusion_depth, self.occlusion_step = cf.occlusion_depth, cf.occlusion_step
@@ -165,9 +171,11 @@ class ScenarioRunner:
         self.logs = {c.name: CameraLog() for c in self.cameras}
 
     # perception ---------------------------------------------------------------------------
-    def capture(self, index: int, t_c: float, q: np.ndarray) -> np.ndarray:
+    def capture(self, index: int, t_c: float, q: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray | None]:
         """One frame of camera ``index`` at time t_c with the robot at ``q``, through
-        ingest and filter: the obstacle points the controller will get (k x 3, base frame).
+        ingest and filter: the obstacle points the controller will get (k x 3, base frame)
+        and the monitor's (None without a monitor output).
 
         Frames of one camera must be captured in time order (the noise generator and the
         fusion state advance with each frame)."""
@@ -194,20 +202,32 @@ class ScenarioRunner:
             others = self.fusion.update(index, round(t_c * 1e9), out)
             if others:
                 out = self.filter.apply(np.concatenate([out, *others]), geometry).points
+        monitor = None
+        if self.monitor is not None:  # as cloud_filter's monitor output
+            monitor = self.monitor.apply(points, geometry).points
+            if self.monitor_fusion.sources > 1:
+                others = self.monitor_fusion.update(index, round(t_c * 1e9), monitor)
+                if others:
+                    monitor = self.monitor.apply(np.concatenate([monitor, *others]),
+                                                 geometry).points
         log = self.logs[cam.name]
         log.frames += 1
         log.points_raw += int(points.shape[0])
         log.points_out += int(out.shape[0])
-        return out
+        return out, monitor
 
-    def _perceive(self, index: int, t_c: float, q: np.ndarray) -> tuple[np.ndarray, float]:
+    def _perceive(self, index: int, t_c: float, q: np.ndarray) -> tuple[tuple, float]:
         w = time.perf_counter()
-        pts = self.capture(index, t_c, q)
-        captured = self.fusion.oldest_ns * 1e-9 if self.fusion.sources > 1 else t_c
-        # as the controller node's cloud callback does (with the tracker when it is on):
-        # timed by the capture, not the arrival
-        obstacles = self.ctrl.observe(pts, captured)
-        return obstacles, time.perf_counter() - w
+        pts, monitor_pts = self.capture(index, t_c, q)
+        many = self.fusion.sources > 1
+        # as the controller node's cloud callbacks do (with the tracker when it is on):
+        # timed by the capture (fused: the oldest input's), not the arrival
+        obstacles = self.ctrl.observe(pts, self.fusion.oldest_ns * 1e-9 if many else t_c)
+        monitor = None
+        if monitor_pts is not None:
+            monitor = self.ctrl.observe_monitor(
+                monitor_pts, self.monitor_fusion.oldest_ns * 1e-9 if many else t_c)
+        return (obstacles, monitor), time.perf_counter() - w
 
     def run(self) -> RunResult:
         """Run the scenario to its end.
@@ -227,6 +247,7 @@ class ScenarioRunner:
         frames = _FramesInFlight(sorted((float(t_c), i) for i, c in enumerate(self.cameras)
                                         for t_c in c.frame_times(sc.duration)))
         obstacles: ObstacleSet | None = None
+        monitor: ObstacleSet | None = None
         shapes = model.shapes
         evaluated = np.zeros(steps, dtype=bool)
         last_clearance = -math.inf
@@ -245,12 +266,11 @@ class ScenarioRunner:
                 # 2. the newest frame that has arrived becomes the controller's obstacles
                 arrived, newest = frames.arrived(t)
                 if arrived:
-                    obstacles = newest
-                    if newest is not None:
-                        ages.append(t - newest.time)
+                    obstacles, monitor = newest
+                    ages.append(t - obstacles.time)
                 # 3. control with the joint state of this instant
                 theta = drive.theta.copy()
-                out = ctrl.step(theta, obstacles, t, t)
+                out = ctrl.step(theta, obstacles, t, t, monitor)
                 # 4. record
                 _record(series, k, t, theta, drive.velocity, out)
                 # The true clearance at every step while it is below CLOSE, else every

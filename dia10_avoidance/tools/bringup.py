@@ -39,6 +39,7 @@ from typing import Any
 
 from dia10_avoidance.core.config.bringup import BringupConfig, NodeLaunch
 from dia10_avoidance.core.config.profile import load_profile
+from dia10_avoidance.core.config.ranges import check_sections
 from dia10_avoidance.core.config.resources import resolve, share_dir
 from dia10_avoidance.core.config.schema import ConfigError
 
@@ -93,6 +94,7 @@ def bringup_section(path: Path) -> BringupConfig:
         raise ConfigError('cloud_filter.viewpoints', list(cf.viewpoints),
                           f'depth_ingest.camera_position {list(di.camera_position)}: the '
                           'occlusion shadows are cast from the Kinect of this profile')
+    check_sections(dict(profile.sections))  # the filter passes what the controller needs
     section = profile.sections.get('bringup')
     if section is None:
         raise ConfigError('bringup', '<missing>', f'a bringup section in {path} naming the '

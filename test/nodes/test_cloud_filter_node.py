@@ -33,10 +33,12 @@ PADDING = load_profile(PROFILE)['cloud_filter'].padding
 # tool at p0 = [0.816, 0.656, 1.337] m): inside the range of influence (0.6 m), between the
 # arm and the camera, fully in view of the 320 x 240 Kinect.
 BOX = Box((0.95, 0.3, 0.85), (1.15, 0.55, 1.2))
+# Another box 0.9-1.0 m from the body: beyond the range of influence, within the monitor's.
+FAR = Box((1.25, -0.45, 0.9), (1.35, -0.25, 1.3))
 
 
-def _box_distance(points: np.ndarray) -> np.ndarray:
-    lo, hi = np.array(BOX.lower), np.array(BOX.upper)
+def _box_distance(points: np.ndarray, box: Box = BOX) -> np.ndarray:
+    lo, hi = np.array(box.lower), np.array(box.upper)
     outside = np.maximum(np.maximum(lo - points, points - hi), 0.0)
     return np.linalg.norm(outside, axis=1)
 
@@ -81,11 +83,12 @@ def test_synthetic_arm_and_box_leave_the_box_and_nothing_of_the_arm(ros, robot):
     q = robot.neutral()
     q[robot.joint_index(DIA10_JOINTS)] = DIA10_START
     cam = DepthCamera.kinect(320)  # the default extrinsics of config/dia10.yaml
-    depth = cam.render([*robot_primitives(robot, q), BOX])
+    depth = cam.render([*robot_primitives(robot, q), BOX, FAR])
     image, info = _image(to_16uc1(depth, 0.8, 4.0)), _camera_info(cam)
 
     raw = ros.subscribe(PointCloud2, 'obstacles/cloud_raw')
     out = ros.subscribe(PointCloud2, 'obstacles/points')
+    monitor = ros.subscribe(PointCloud2, 'obstacles/monitor')
     markers = ros.subscribe(MarkerArray, 'obstacles/body_markers')
     image_pub = ros.publisher(Image, 'camera/depth/image_raw')
     info_pub = ros.publisher(CameraInfo, 'camera/depth/camera_info')
@@ -120,6 +123,15 @@ def test_synthetic_arm_and_box_leave_the_box_and_nothing_of_the_arm(ros, robot):
     # the output keeps the stamp of its source image
     assert stamp_to_ns(msg.header.stamp) in {stamp_to_ns(m.header.stamp)
                                              for m in raw.messages}
+    # the monitor's output: both boxes (the far one too), coarse, nothing of the arm
+    seen = monitor.wait(lambda m: m.width > 0, timeout=10.0, what='monitor points')
+    wide = cloud_to_xyz(seen)
+    near_box, far_box = _box_distance(wide) < 0.005, _box_distance(wide, FAR) < 0.005
+    assert far_box.sum() > 10 and near_box.sum() > 10 and np.all(near_box | far_box)
+    assert near_box.sum() < points.shape[0]  # 5 cm cells, not 2 cm
+    assert np.all(_body_distance(robot, q, wide) > PADDING)
+    assert stamp_to_ns(seen.header.stamp) in {stamp_to_ns(m.header.stamp)
+                                              for m in raw.messages}
     # markers: one sphere per element of Steps 3-5, radius r_s + padding
     layout = sphere_layout(robot.shapes, 0.1)
     array = markers.wait(lambda m: len(m.markers) > 0, timeout=10.0, what='markers')

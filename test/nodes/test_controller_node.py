@@ -37,10 +37,12 @@ def code_is(*codes):
 
 
 class CloudFeed:
-    """Publishes a cloud at 30 Hz from the test node (the camera), until stopped."""
+    """Publishes a cloud at 30 Hz from the test node (the camera), until stopped: on
+    obstacles/points and, as cloud_filter's monitor output, on obstacles/monitor."""
 
     def __init__(self, ros, points=None):
         self.pub = ros.publisher(PointCloud2, 'obstacles/points')
+        self.monitor_pub = ros.publisher(PointCloud2, 'obstacles/monitor')
         self.points = np.zeros((0, 3)) if points is None else points
         self.node = ros.node
         self.offset_ns = 0  # added to the stamp: a capture earlier (< 0) or later
@@ -48,7 +50,9 @@ class CloudFeed:
 
     def _tick(self):
         stamp = self.node.get_clock().now().nanoseconds + self.offset_ns
-        self.pub.publish(xyz_to_cloud(self.points, 'base_link', ns_to_stamp(stamp)))
+        msg = xyz_to_cloud(self.points, 'base_link', ns_to_stamp(stamp))
+        self.pub.publish(msg)
+        self.monitor_pub.publish(msg)
 
     def stop(self):
         self.timer.cancel()
@@ -229,6 +233,13 @@ def test_bad_or_unknown_parameter_stops_the_node_naming_it(ros):
     proc = ros.start('controller', params_file=ros.profile({'controller': {'kpp': 1.0}}))
     assert proc.wait(timeout=30.0) == 2
     assert 'kpp' in proc.output() and 'unknown parameter' in proc.output()
+    # ranges that do not fit together across the profile (core/config/ranges.py)
+    proc = ros.start('controller', params_file=ros.profile(
+        {'cloud_filter': {'monitor_range': 2.0},
+         'controller': {'ssm': {'enabled': True, 'monitor_range': 3.0}}}))
+    assert proc.wait(timeout=30.0) == 2
+    assert "'controller.ssm.monitor_range' = 3.0: at most cloud_filter.monitor_range" \
+        in proc.output()
 
 
 def _hand(centre, n=300, radius=0.05, seed=0):

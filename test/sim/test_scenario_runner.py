@@ -49,7 +49,7 @@ def test_another_seed_gives_other_noise(short):
     a = ScenarioRunner(short.variant(duration=0.1))
     b = ScenarioRunner(short.variant(duration=0.1, seed=8))
     q = a.q.copy()
-    pa, pb = a.capture(0, 0.05, q), b.capture(0, 0.05, q)
+    pa, pb = a.capture(0, 0.05, q)[0], b.capture(0, 0.05, q)[0]
     assert pa.shape != pb.shape or not np.array_equal(pa, pb)
 
 

@@ -109,6 +109,10 @@ def test_profiles_that_cannot_start_stop_before_anything_runs(tmp_path):
         ({'bringup': {'nodes': ['mock_robot']},
           'cloud_filter': {'occlusion_depth': 0.4, 'viewpoints': [2.0, 0.0, 0.96]}},
          "'cloud_filter.viewpoints' = [2.0, 0.0, 0.96]: depth_ingest.camera_position"),
+        ({'bringup': {'nodes': ['cloud_filter', 'controller']},
+          'cloud_filter': {'monitor_range': 2.0},
+          'controller': {'ssm': {'enabled': True, 'monitor_range': 3.0}}},
+         "'controller.ssm.monitor_range' = 3.0: at most cloud_filter.monitor_range"),
     ]
     for k, (sections, fragment) in enumerate(cases):
         result = run_cli(write_profile(tmp_path, sections, f'p{k}'))

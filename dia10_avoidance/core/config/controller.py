@@ -143,6 +143,10 @@ class TopicsConfig:
                          'robot.controlled_joints order)')
     joint_states: str = param('joint_states', 'sensor_msgs/JointState in')
     obstacles: str = param('obstacles/points', 'sensor_msgs/PointCloud2 in (base frame)')
+    monitor: str = param(
+        'obstacles/monitor', 'sensor_msgs/PointCloud2 in (base frame): the speed and '
+        "separation monitor's and the tracker's input out to cloud_filter.monitor_range "
+        '(empty: they use the obstacles topic)')
     goal: str = param('goal_pose', 'geometry_msgs/PoseStamped in (base frame): a new goal')
 
 

@@ -90,6 +90,18 @@ class CloudFilterConfig:
                               low=0.0, high=0.5, unit='m')
     max_points: int = param(4000, 'cap on the output count; the points nearest to the body '
                             'are kept', low=1, high=1_000_000)
+    monitor_topic: str = param(
+        'obstacles/monitor', "the speed and separation monitor's input out (PointCloud2 x y "
+        'z float32, base frame, coarse: core/perception/monitor_cloud.py)')
+    monitor_range: float = param(
+        3.0, "the monitor's output keeps points up to this far from the (padded) body "
+        "(0: no monitor output); at least the controller's ssm.monitor_range",
+        low=0.0, high=10.0, unit='m')
+    monitor_voxel_size: float = param(
+        0.05, "voxel-grid cell side of the monitor's output", low=0.01, high=0.5, unit='m')
+    monitor_max_points: int = param(
+        2000, "cap on the monitor's output count; the points nearest to the body are kept",
+        low=1, high=100_000)
     joint_state_tolerance: float = param(
         0.05, 'a joint state is used for a cloud only within this time of its stamp '
         '(interpolated between samples on both sides, else the nearest held); a cloud '

@@ -26,6 +26,7 @@ from dia10_avoidance.core.config.robot import RobotConfig
 from dia10_avoidance.core.config.schema import ConfigError, build, flatten_mapping
 
 WILDCARD = '/**'
+ROS_BUILTINS = ('use_sim_time', 'start_type_description_service')  # rclpy's own parameters
 
 
 def _sections() -> dict[str, type]:
@@ -163,6 +164,8 @@ def profile_from_params(raw: Mapping[str, Mapping[str, Any]], path: str = '<docu
                               'a node of this package: ' + ', '.join(sorted(sections)))
         robot_override, own = split_robot(flat)
         own = _check_inputs(own, node)
+        # every rclpy node declares these itself (a bag replay runs on its /clock)
+        own = {k: v for k, v in own.items() if k not in ROS_BUILTINS}
         if robot_override:
             key = sorted(robot_override)[0]
             raise ConfigError(f'robot.{key}', robot_override[key],

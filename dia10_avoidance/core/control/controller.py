@@ -78,8 +78,10 @@ class ReactiveController:
 
     def __init__(self, robot: RobotModel, cfg: ControllerConfig, sphere_spacing: float = 0.1,
                  q_template: np.ndarray | None = None,
-                 laws: ControlLaws | None = None) -> None:
+                 laws: ControlLaws | None = None, monitor_input: bool = False) -> None:
         self.robot = robot
+        # the monitor and the tracker take their own, longer-range input (observe_monitor)
+        self.monitor_input = bool(monitor_input)
         self.cfg = cfg
         self.n = robot.n
         self.period = 1.0 / cfg.rate_hz
@@ -151,13 +153,32 @@ class ReactiveController:
                 pause: Callable[[], None] | None = None) -> ObstacleSet:
         """The obstacle set of one cloud (k x 3 points, base frame, m) captured at ``t``
         (s, the clock of :meth:`step`: the camera's stamp, not the arrival): grouped and
-        indexed (obstacles.py) and, when escape or SSM is on, with the tracked velocities
-        (``motion``). Call it from one thread, once per cloud, in time order (a stamp that
-        goes back restarts the tracker; the same stamp again keeps its motion). ``pause`` is
-        called between the pieces of the work (the node lets its control loop run there)."""
+        indexed (obstacles.py) and, without ``monitor_input``, when escape or SSM is on, with
+        the monitor's index and the tracked velocities (``motion``). Call it from one
+        thread, once per cloud, in time order (a stamp that goes back restarts the tracker;
+        the same stamp again keeps its motion). ``pause`` is called between the pieces of
+        the work (the node lets its control loop run there)."""
         obs = self.cfg.obstacles
         built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause,
                                   obs.min_points)
+        if self.monitor_input:
+            return built
+        return self._monitored(built, points, t, pause)
+
+    def observe_monitor(self, points: np.ndarray, t: float,
+                        pause: Callable[[], None] | None = None) -> ObstacleSet:
+        """With ``monitor_input``: the set of one cloud of the monitor's input (out to
+        ``ssm.monitor_range``, core/perception/monitor_cloud.py) for the monitor and the
+        tracker, which then see the whole range while the fields keep theirs. Same calling
+        rules as :meth:`observe` (its own thread order, its own stamps)."""
+        obs = self.cfg.obstacles
+        built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause,
+                                  obs.min_points)
+        return self._monitored(built, points, t, pause)
+
+    def _monitored(self, built: ObstacleSet, points: np.ndarray, t: float,
+                   pause: Callable[[], None] | None) -> ObstacleSet:
+        """``built`` with the monitor's index and the tracked velocities, as they are on."""
         if self.separation is not None:
             # the monitor's own index: every point of the groups it counts (not noise), for
             # one nearest-point query per cycle over its longer range
@@ -240,12 +261,15 @@ class ReactiveController:
         return self.robot.with_controlled(self.q_template, theta)
 
     def step(self, theta: np.ndarray | None, obstacles: ObstacleSet | None, t: float,
-             theta_time: float | None = None) -> ControlOutput:
+             theta_time: float | None = None,
+             monitor: ObstacleSet | None = None) -> ControlOutput:
         """One control cycle at time ``t`` (s).
 
         ``theta``: the controlled joints (n,) or the full configuration (nq,), measured at
         ``theta_time`` (default ``t``); None when no joint state has arrived yet.
         ``obstacles``: the newest obstacle set (its ``time`` on the same clock) or None.
+        ``monitor``: with ``monitor_input``, the newest set of :meth:`observe_monitor` (the
+        monitor's and the tracker's; its age counts as the obstacles' does).
         """
         cfg = self.cfg
         t = float(t)
@@ -267,6 +291,8 @@ class ReactiveController:
             return ControlOutput(t, np.zeros(self.n), status_of(flags), flags, joints.reason)
         theta_c = self.robot.controlled(joints.q)
         fresh = check_obstacles(obstacles, t, cfg)
+        if self.monitor_input and self.tracker is not None and not fresh.flags:
+            fresh = check_obstacles(monitor, t, cfg, 'monitor data')
         flags |= fresh.flags
         reason, speed = fresh.reason, fresh.speed
         if self._halted or self._paused or fresh.stop:
@@ -275,30 +301,33 @@ class ReactiveController:
             if not reason:
                 reason = 'halted' if self._halted else 'paused'
             return ControlOutput(t, u, status_of(flags), flags, reason)
-        return self._track(t, dt, joints.q, theta_c, obstacles, flags, reason, speed)
+        seen = monitor if self.monitor_input else obstacles
+        return self._track(t, dt, joints.q, theta_c, obstacles, seen, flags, reason, speed)
 
     def _track(self, t: float, dt: float, q: np.ndarray, theta_c: np.ndarray,
-               obstacles: ObstacleSet | None, flags: StatusFlags, reason: str,
-               speed: float) -> ControlOutput:
-        """Stages 3-11 of a cycle that tracks (or stops for the monitor); ``speed``: the
-        stale-data speed factor, which the joint velocity box follows."""
+               obstacles: ObstacleSet | None, seen: ObstacleSet | None, flags: StatusFlags,
+               reason: str, speed: float) -> ControlOutput:
+        """Stages 3-11 of a cycle that tracks (or stops for the monitor); ``seen``: the
+        monitor's and the escape's set (``obstacles`` without a monitor input); ``speed``:
+        the stale-data speed factor, which the joint velocity box follows."""
         cfg = self.cfg
         box_speed = speed
         frame = self.laws.kinematics(self.points, q)
         # the sphere centres and the tool point, for the fields and the monitor
+        near = obstacles is not None and len(obstacles) > 0
         query = (np.vstack([frame.centres, frame.tool_position[None]])
-                 if obstacles is not None and len(obstacles) else None)
+                 if near or (seen is not None and len(seen)) else None)
         fields = (self.laws.fields(self.points, frame, obstacles, self._reach, self.link_field,
                                    self.ee_field, query)
-                  if query is not None and self._reach > 0.0 else NO_FIELDS)
+                  if near and self._reach > 0.0 else NO_FIELDS)
         if fields.avoiding:
             flags |= StatusFlags.AVOIDING
         monitor = None
         if self.separation is not None:
-            monitor = self.separation.monitor(frame, query, obstacles, t, self.limiter.u)
+            monitor = self.separation.monitor(frame, query, seen, t, self.limiter.u)
             if monitor.scale <= 0.0:
                 return self._protective_stop(t, frame, theta_c, fields, monitor, flags, reason,
-                                             speed, obstacles)
+                                             speed, seen)
             self._stop_rotation = None
             self._brake_rate = None
             if monitor.scale < 1.0:
@@ -308,7 +337,7 @@ class ReactiveController:
         f_r = None if fields.ee is None else fields.ee.f_r
         escaped = None
         if self.escape is not None:
-            step = self.escape.step(f_r, obstacles, frame.tool_position, t)
+            step = self.escape.step(f_r, seen, frame.tool_position, t)
             f_r, escaped = step.f_r, step.result
             if step.escaping:
                 flags |= StatusFlags.ESCAPING

@@ -89,12 +89,13 @@ def check_joints(theta: np.ndarray | None, theta_time: float | None, t: float, n
 
 
 def check_obstacles(obstacles: ObstacleSet | None, t: float,
-                    cfg: ControllerConfig) -> ObstacleInput:
-    """The obstacle part of the inputs check (the module docstring)."""
+                    cfg: ControllerConfig, what: str = 'obstacle data') -> ObstacleInput:
+    """The obstacle part of the inputs check (the module docstring); ``what`` names the
+    input in the reason (the monitor's input is checked the same way)."""
     if not (obstacles is None or obstacles.age(t) > cfg.safety.obstacle_timeout):
         return FRESH
-    reason = ('no obstacle data yet' if obstacles is None
-              else f'obstacle data {obstacles.age(t) * 1e3:.0f} ms old')
+    reason = (f'no {what} yet' if obstacles is None
+              else f'{what} {obstacles.age(t) * 1e3:.0f} ms old')
     if cfg.safety.stale_obstacle_action == 'stop':
         return ObstacleInput(StatusFlags.OBSTACLE_STALE, reason, 1.0, True)
     speed = min(1.0, cfg.safety.reduced_tool_speed / cfg.limits.max_tool_speed)
