@@ -33,6 +33,11 @@ class MessageError(ValueError):
     """A message that cannot be used as it is; the text says why."""
 
 
+class NonFiniteJointStateError(MessageError):
+    """A joint state whose picked positions are not all finite: a sensor or driver fault,
+    which stops the arm at once (unlike a malformed message, which is only dropped)."""
+
+
 def stamp_to_ns(stamp: Time) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
@@ -223,7 +228,8 @@ class JointPicker:
         self._index: np.ndarray | None = None
 
     def positions(self, msg: JointState) -> np.ndarray:
-        """Positions of the picked joints; MessageError if one is missing or not finite."""
+        """Positions of the picked joints; MessageError if one is missing,
+        NonFiniteJointStateError if one is not finite."""
         key = tuple(msg.name)
         if key != self._cache_key:
             lookup = {n: i for i, n in enumerate(key)}
@@ -237,7 +243,7 @@ class JointPicker:
             raise MessageError(f'{len(key)} names but {pos.shape[0]} positions')
         out = pos[self._index]
         if not np.isfinite(out).all():
-            raise MessageError('non-finite joint positions')
+            raise NonFiniteJointStateError('non-finite joint positions')
         return out
 
 

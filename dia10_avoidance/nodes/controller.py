@@ -60,6 +60,7 @@ from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matr
 from dia10_avoidance.io.messages import (
     JointPicker,
     MessageError,
+    NonFiniteJointStateError,
     cloud_to_xyz,
     stamp_to_ns,
     take_newest,
@@ -189,7 +190,7 @@ class Controller(Node):
         except MessageError as exc:
             with self._lock:
                 self.dropped['joint_states'] += 1
-            if 'finite' in str(exc):  # a bad state stops the arm at once
+            if isinstance(exc, NonFiniteJointStateError):  # a bad state stops the arm at once
                 self._theta = (np.full(len(self.picker.names), np.nan), now)
             self.get_logger().warning(f'dropped joint_states: {exc}',
                                       throttle_duration_sec=1.0)
@@ -350,6 +351,9 @@ class Controller(Node):
         if not self.context.ok():
             return
         self.get_logger().error(f'control cycle failed: {exc!r}', throttle_duration_sec=1.0)
+        # the zero below is the command the robot got: the next cycle's acceleration limit
+        # starts from it, and the reference from the measured pose
+        self.ctrl.command_failed()
         with contextlib.suppress(Exception):  # a failed cycle must not leave a command
             self.cmd_pub.publish(Float64MultiArray(data=[0.0] * self.ctrl.n))
 

@@ -119,3 +119,20 @@ def test_cloud_to_xyz_can_leave_non_finite_points_in():
     msg = xyz_to_cloud(pts, 'b', Time())
     np.testing.assert_array_equal(cloud_to_xyz(msg), pts[:1])
     np.testing.assert_array_equal(cloud_to_xyz(msg, copy=False, finite=False), pts)
+
+
+def test_joint_picker_tells_a_non_finite_state_from_a_malformed_one():
+    """A NaN position is a NonFiniteJointStateError (the controller stops at once); a missing
+    joint is only malformed, whatever its name says (no text search)."""
+    from dia10_avoidance.io.messages import JointPicker, NonFiniteJointStateError, joint_state
+
+    picker = JointPicker(['a', 'infinite_b'])
+    with pytest.raises(NonFiniteJointStateError):
+        picker.positions(joint_state(['a', 'infinite_b'], np.array([0.0, np.nan]), Time()))
+    with pytest.raises(MessageError) as missing:
+        picker.positions(joint_state(['a'], np.array([0.0]), Time()))
+    assert not isinstance(missing.value, NonFiniteJointStateError)
+    assert 'finite' in str(missing.value)  # the name is in the text: the old test misread it
+    np.testing.assert_array_equal(
+        picker.positions(joint_state(['infinite_b', 'a'], np.array([2.0, 1.0]), Time())),
+        [1.0, 2.0])

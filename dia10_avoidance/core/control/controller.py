@@ -241,6 +241,14 @@ class ReactiveController:
         self._paused = False
         self._halted = False
 
+    def command_failed(self) -> None:
+        """A cycle failed and the caller sent zero instead of its command: the next cycle
+        starts from rest (its acceleration limit from u = 0, not from a command the robot
+        never got) and the reference restarts from the measured pose."""
+        self.limiter.set(np.zeros(self.n))
+        self._brake_rate = None
+        self._restart = True
+
     @property
     def paused(self) -> bool:
         return self._paused

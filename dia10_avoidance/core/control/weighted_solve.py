@@ -4,7 +4,9 @@ sigma (eq. 14-17), with the joint columns a soft limit blocks taken out.
 A joint at its soft limit that the task would move further would scale the whole task
 command to ~0 (step 2 of motion_limits.py keeps the direction): the arm would stall there
 for good. Its column is taken out and the task solved by the other joints (saturation in
-the null space, Flacco et al. 2012), at most n times a cycle.
+the null space, Flacco et al. 2012), at most n times a cycle. The null-space motion leaves
+that joint still too: with its column zeroed, e_j is in the null space of the reduced
+Jacobian, and u_null would otherwise move it (and with it the tool).
 """
 
 from __future__ import annotations
@@ -55,18 +57,25 @@ class WeightedSolve:
         flags = StatusFlags.NONE
         previous = null_prev if null_prev.any() else None
         n = jacobian.shape[1]
+        out = np.zeros(n, dtype=bool)  # the columns taken out
         for _ in range(n):
             solution = self._solve(jacobian, self.weights, theta, self.damping, v_c, sigma,
                                    previous)
             blocked = self.blocked(theta, solution.u_task, speed)
             if blocked is None:
                 break
+            out |= blocked
             jacobian = jacobian * (~blocked)
             flags |= StatusFlags.JOINT_LIMIT
         if solution.pinv.damped:
             flags |= StatusFlags.DECELERATING_SINGULARITY
         u_null = (np.zeros(n) if solution.null_motion is None
                   else self.alpha * solution.null_motion)
+        if out.any():
+            # A zeroed column is a null-space direction of the reduced Jacobian (its
+            # projector row is e_j), but the joint still moves the tool: keep it still. The
+            # rest of u_null is the null-space motion of the other joints' Jacobian.
+            u_null = np.where(out, 0.0, u_null)
         return JointSolution(solution, solution.u_task, u_null, flags)
 
     def blocked(self, theta: np.ndarray, u_task: np.ndarray,

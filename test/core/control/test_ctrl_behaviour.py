@@ -285,3 +285,36 @@ def test_a_joint_at_its_limit_does_not_stall_the_task(robot, profile):
     sim = run(stalled)
     q = robot.with_controlled(stalled.q_template, sim.theta)
     assert np.linalg.norm(robot.tool_pose(q)[0] - goal) > 0.03
+
+
+def test_a_blocked_joint_stays_out_of_the_null_space_motion(robot, profile):
+    """A joint whose soft limit blocks the task has its column taken out; the null-space
+    motion must not move it either (the zeroed column would make it a free null-space
+    direction, and moving it moves the tool): u_null[j] = 0 and J u_null = 0."""
+    ctrl = controller(robot, profile)
+    theta = robot.controlled(ctrl.q_template).copy()
+    theta[5] = robot.theta_upper[5] - 0.01
+    frame = ctrl.points.evaluate(robot.with_controlled(ctrl.q_template, theta))
+    e5 = np.zeros(8)
+    e5[5] = 1.0
+    v_c = frame.jacobian @ e5  # a task that asks joint 5 to move toward its limit
+    sigma = 100.0 * np.random.default_rng(3).normal(size=8)  # a strong repulsion gradient
+    out = ctrl.solve(frame.jacobian, theta, v_c, sigma, np.zeros(8), 1.0)
+    assert out.flags & StatusFlags.JOINT_LIMIT
+    assert out.u_null[5] == 0.0
+    assert np.abs(out.u_null).max() > 1e-3  # the other joints still move in the null space
+    np.testing.assert_allclose(frame.jacobian @ out.u_null, 0.0, atol=1e-9)
+
+
+def test_a_failed_cycle_restarts_from_rest(robot, profile):
+    """After a failed cycle the caller sends zero (nodes/controller.py _on_error): the next
+    command's acceleration limit starts from 0, not from the command the robot never got."""
+    ctrl = controller(robot, profile)
+    sim = Sim(ctrl)
+    ctrl.set_goal(P0 + np.array([0.0, -0.3, 0.0]), np.eye(3))
+    sim.run(0.5)
+    assert np.abs(sim.outputs[-1].u).max() > 0.05  # moving
+    ctrl.command_failed()
+    assert not ctrl.last_command.any()
+    out = sim.step()
+    assert np.all(np.abs(out.u) <= ctrl.limits.max_acceleration * DT + 1e-12)
