@@ -123,6 +123,7 @@ class Controller(Node):
         self._yield_until = 0.0  # monotonic s: the current callback job stops yielding then
         self._last_out: ControlOutput | None = None
         self._last_status: int | None = None
+        self._ssm_state = None  # the monitor's state of the last monitored cycle
         self._logged: dict[tuple, float] = {}  # (code, reason) -> when last logged
         self._next_status = 0.0
         self._realtime_said = False
@@ -339,6 +340,12 @@ class Controller(Node):
                                        + (f' ({out.reason})' if out.reason else ''))
             self._last_status = code
         self._last_out = out
+        ssm = out.ssm
+        if ssm is not None and ssm.state is not self._ssm_state:
+            # the monitor's own transitions, whatever status ranks above them
+            self._ssm_state = ssm.state
+            self.get_logger().info(f'monitor {ssm.state.name}: separation '
+                                   f'{ssm.separation:.3f} m, S_p {ssm.protective_distance:.3f} m')
         if not self._realtime_said and self.cfg.realtime_priority > 0:
             self._realtime_said = True
             if self.loop.realtime_error:

@@ -341,6 +341,8 @@ class ReactiveController:
             if monitor.scale < 1.0:
                 flags |= StatusFlags.SPEED_REDUCED
                 speed = min(speed, monitor.scale)  # the reference and the tool limits
+                reason = reason or (f'speed reduced: separation {monitor.separation:.3f} m, '
+                                    f'S_p {monitor.protective_distance:.3f} m')
         ref = self._advance_reference(frame, speed, dt)
         f_r = None if fields.ee is None else fields.ee.f_r
         escaped = None

@@ -104,7 +104,8 @@ class SeparationStage:
                                       nearest[-1] if seen[-1] else None)
         robot_speed = self.toward_speed(frame, u_prev)
         return self.ssm.step(t, separation, self.person_speed(obstacles, nearest[i],
-                                                                   robot_point), robot_speed)
+                                                                   robot_point), robot_speed,
+                             obstacles.time)
 
     def person_speed(self, obstacles: ObstacleSet | None, nearest: np.ndarray,
                      robot_point: np.ndarray) -> float | None:

@@ -183,11 +183,18 @@ class SsmMonitor:
         self._stop_since = 0.0
         self._clear_since: float | None = None
         self._last_d: float | None = None  # previous finite separation, for (S8)
+        self._last_capture: float | None = None  # its obstacle data's capture time, s
         self.closing_speed = 0.0
 
     def step(self, t: float, separation: float, person_speed: float | None,
-             robot_speed: float) -> SsmOutput:
+             robot_speed: float, capture_time: float | None = None) -> SsmOutput:
         """One cycle at time ``t`` (s) with the separation (m), v_h (m/s or None), v_r (m/s).
+
+        ``capture_time``: when the obstacle data behind the separation was captured (s, the
+        clock of ``t``). Given, (S8) is stepped once per new capture over the capture
+        times, so the rate follows the camera, not when each frame happened to arrive (a
+        backlog delivering two frames at once would read as twice the speed); None: once
+        per call over ``t``.
 
         Raises ValueError when ``t`` goes back in time (equal stamps are a zero step).
         """
@@ -200,7 +207,7 @@ class SsmMonitor:
         self._t = t
         cfg = self.config
         d = float(separation)
-        self._closing(d, dt)
+        self._closing(d, dt if capture_time is None else self._capture_step(capture_time))
         if math.isnan(d):
             d = 0.0
         closing = self.closing_speed if cfg.use_closing_rate else 0.0
@@ -240,10 +247,19 @@ class SsmMonitor:
             self.state = SsmState.SLOWING
         return self._output(d, terms, target, t)
 
+    def _capture_step(self, capture: float) -> float:
+        """The time step of (S8) over capture times: 0 for the same frame again (no new
+        measurement), NaN when the capture goes back (a restart)."""
+        last, self._last_capture = self._last_capture, float(capture)
+        if last is None:
+            return 0.0
+        step = float(capture) - last
+        return step if step >= 0.0 else math.nan
+
     def _closing(self, d: float, dt: float) -> None:
         """(S8)."""
-        if not math.isfinite(d):
-            self._last_d, self.closing_speed = None, 0.0
+        if not math.isfinite(d) or math.isnan(dt):
+            self._last_d, self.closing_speed = (d if math.isfinite(d) else None), 0.0
             return
         if self._last_d is None:
             self._last_d, self.closing_speed = d, 0.0

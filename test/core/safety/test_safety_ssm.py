@@ -314,3 +314,26 @@ def test_invariants_over_any_sequence(segments):
                 assert clear_run_start is not None
                 assert t - clear_run_start >= cfg.resume_hold_time - 1e-9
         prev = out
+
+
+def test_the_closing_rate_follows_the_capture_times_not_the_arrivals():
+    """A person closing at 1 m/s, seen at 30 Hz, the frames arriving in pairs (a backlog):
+    over the capture times (S8) reads 1 m/s; over the cycles the pairs read as spikes."""
+    from dia10_avoidance.core.config.safety import SsmConfig
+    from dia10_avoidance.core.safety.ssm import SsmMonitor
+
+    def run(use_capture: bool) -> list[float]:
+        monitor = SsmMonitor(SsmConfig())
+        rates = []
+        for k in range(1000):  # 2 s at 500 Hz
+            t = k * 0.002
+            newest = int(t * 15.0) * 2 + 1  # frames arrive two at a time, every 1/15 s
+            capture = newest / 30.0
+            d = 3.0 - 1.0 * capture
+            monitor.step(t, d, 0.0, 0.0, capture if use_capture else None)
+            rates.append(monitor.closing_speed)
+        return rates[500:]
+
+    steady = run(True)
+    assert max(steady) == pytest.approx(1.0, abs=0.1) and min(steady) > 0.8
+    assert max(run(False)) > 1.3  # what arrival timing made of it
