@@ -33,6 +33,43 @@ LEVEL = {
 
 
 
+def goal_pose(msg, base_frame: str) -> tuple[np.ndarray, np.ndarray, str | None]:
+    """Position, quaternion [x, y, z, w] and what is wrong with a goal PoseStamped (None:
+    usable): another frame, not finite, or a quaternion norm off 1 by more than 0.01."""
+    p, o = msg.pose.position, msg.pose.orientation
+    position = np.array([p.x, p.y, p.z])
+    quat = np.array([o.x, o.y, o.z, o.w])
+    norm = float(np.linalg.norm(quat))
+    problem = None
+    if msg.header.frame_id not in ('', base_frame):
+        problem = f'frame {msg.header.frame_id!r} is not {base_frame!r}'
+    elif not (np.isfinite(position).all() and np.isfinite(quat).all()):
+        problem = 'not finite'
+    elif abs(norm - 1.0) > 0.01:
+        problem = f'quaternion norm {norm:.4f} is not 1'
+    return position, quat, problem
+
+
+def obstacle_values(handover_ms: list[float], capture_ms: list[float],
+                    obstacles: ObstacleSet | None, monitor: ObstacleSet | None,
+                    now: float) -> dict[str, object]:
+    """The obstacle inputs' figures: hand-over time, capture (the depth image's stamp) to
+    the first command that used each cloud (p50, p99), counts and ages of the newest sets."""
+    values: dict[str, object] = {}
+    if handover_ms:
+        values['obstacles.handover_max_ms'] = max(handover_ms)
+    if capture_ms:
+        p50, p99 = np.percentile(np.array(capture_ms), [50.0, 99.0])
+        values['obstacles.capture_to_command_p50_ms'] = float(p50)
+        values['obstacles.capture_to_command_p99_ms'] = float(p99)
+    for name, s in (('obstacles', obstacles), ('monitor', monitor)):
+        if s is not None:
+            values[f'{name}.count'] = len(s)
+            values[f'{name}.points'] = s.count
+            values[f'{name}.age_s'] = s.age(now)
+    return values
+
+
 def cycle_values(out: ControlOutput | None, values: dict[str, object]) -> tuple[int, str]:
     """The level and message of the control loop's status; the cycle's figures added to
     ``values``."""

@@ -69,6 +69,8 @@ from dia10_avoidance.io.messages import (
 from ._controller_messages import (
     control_markers,
     cycle_values,
+    goal_pose,
+    obstacle_values,
     ssm_status,
     text,
     tracking_status,
@@ -261,17 +263,7 @@ class Controller(Node):
             self.loop.yield_to_cycle(_PIECE)
 
     def _on_goal(self, msg: PoseStamped) -> None:
-        p, o = msg.pose.position, msg.pose.orientation
-        position = np.array([p.x, p.y, p.z])
-        quat = np.array([o.x, o.y, o.z, o.w])
-        norm = float(np.linalg.norm(quat))
-        problem = None
-        if msg.header.frame_id not in ('', self.base_frame):
-            problem = f'frame {msg.header.frame_id!r} is not {self.base_frame!r}'
-        elif not (np.isfinite(position).all() and np.isfinite(quat).all()):
-            problem = 'not finite'
-        elif abs(norm - 1.0) > 0.01:
-            problem = f'quaternion norm {norm:.4f} is not 1'
+        position, quat, problem = goal_pose(msg, self.base_frame)
         if problem is not None:
             with self._lock:
                 self.dropped['goal'] += 1
@@ -385,19 +377,8 @@ class Controller(Node):
             obstacles = self._obstacles
             monitor = self._monitor
         level, message = cycle_values(out, values)
-        if self.cloud_ms:
-            values['obstacles.handover_max_ms'] = max(self.cloud_ms)
-        if self.capture_ms:
-            p50, p99 = np.percentile(np.array(self.capture_ms), [50.0, 99.0])
-            values['obstacles.capture_to_command_p50_ms'] = float(p50)
-            values['obstacles.capture_to_command_p99_ms'] = float(p99)
-        if obstacles is not None:
-            values['obstacles.count'] = len(obstacles)
-            values['obstacles.points'] = obstacles.count
-            values['obstacles.age_s'] = obstacles.age(time.monotonic())
-        if monitor is not None:
-            values['monitor.points'] = monitor.count
-            values['monitor.age_s'] = monitor.age(time.monotonic())
+        values.update(obstacle_values(list(self.cloud_ms), list(self.capture_ms), obstacles,
+                                      monitor, time.monotonic()))
         status = DiagnosticStatus(level=level, name='controller: control loop',
                                   hardware_id='controller', message=message,
                                   values=[KeyValue(key=k, value=text(v))

@@ -54,10 +54,9 @@ from dia10_avoidance.core.control.joint_weights import JointWeights
 from dia10_avoidance.core.control.laws import ControlLaws, default_laws
 from dia10_avoidance.core.control.link_repulsion import LinkField
 from dia10_avoidance.core.control.motion_limits import CommandLimiter
-from dia10_avoidance.core.control.obstacle_fields import NO_FIELDS, ObstacleFields
+from dia10_avoidance.core.control.obstacle_fields import NO_FIELDS
 from dia10_avoidance.core.control.obstacles import ObstacleSet
-from dia10_avoidance.core.control.output import ControlOutput, nan3, status_of
-from dia10_avoidance.core.control.pose_control import orientation_error
+from dia10_avoidance.core.control.output import ControlOutput, status_of
 from dia10_avoidance.core.control.pseudo_inverse import Damping
 from dia10_avoidance.core.control.references import PathLimits, PoseSample, ReferenceGenerator
 from dia10_avoidance.core.control.status import StatusFlags
@@ -67,7 +66,7 @@ from dia10_avoidance.core.model.control_points import ControlFrame, ControlPoint
 from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix
 from dia10_avoidance.core.safety.escape_stage import EscapeStage
 from dia10_avoidance.core.safety.separation_stage import SeparationStage
-from dia10_avoidance.core.safety.ssm import SsmOutput
+from dia10_avoidance.core.safety.stop_stage import StopStage
 from dia10_avoidance.core.safety.tracking import ObstacleTracker
 
 __all__ = ['ControlOutput', 'ReactiveController']
@@ -132,8 +131,8 @@ class ReactiveController:
         self.separation = (SeparationStage(cfg, self.points.radii, self.weights)
                            if cfg.ssm.enabled else None)
         self.escape = EscapeStage(cfg.escape) if cfg.escape.enabled else None
-        self._stop_rotation: np.ndarray | None = None  # held during an evasive stop
-        self._brake_rate: np.ndarray | None = None  # rad/s^2 per joint, in a protective stop
+        self.stop = (StopStage(cfg, self.separation, self.limiter, self.limits, self.period)
+                     if self.separation is not None else None)
         self._t_prev: float | None = None
         self._tau = 0.0
         self._restart = True  # restart the reference from the measured pose
@@ -246,7 +245,8 @@ class ReactiveController:
         starts from rest (its acceleration limit from u = 0, not from a command the robot
         never got) and the reference restarts from the measured pose."""
         self.limiter.set(np.zeros(self.n))
-        self._brake_rate = None
+        if self.stop is not None:
+            self.stop.reset()
         self._restart = True
 
     @property
@@ -334,10 +334,10 @@ class ReactiveController:
         if self.separation is not None:
             monitor = self.separation.monitor(frame, query, seen, t, self.limiter.u)
             if monitor.scale <= 0.0:
-                return self._protective_stop(t, frame, theta_c, fields, monitor, flags, reason,
-                                             speed, seen)
-            self._stop_rotation = None
-            self._brake_rate = None
+                self._restart = True  # the task stops; back from the measured pose
+                return self.stop.step(t, frame, theta_c, fields, monitor, flags, reason,
+                                      speed, seen)
+            self.stop.reset()
             if monitor.scale < 1.0:
                 flags |= StatusFlags.SPEED_REDUCED
                 speed = min(speed, monitor.scale)  # the reference and the tool limits
@@ -387,65 +387,3 @@ class ReactiveController:
                 self.escape.reset()
         self._tau += speed * dt
         return self.reference.sample(self._tau)
-
-    def _protective_stop(self, t: float, frame: ControlFrame, theta_c: np.ndarray,
-                         fields: ObstacleFields, monitor: SsmOutput, flags: StatusFlags,
-                         reason: str, speed: float,
-                         obstacles: ObstacleSet | None) -> ControlOutput:
-        """Separation at or below S_p: the task stops (the reference restarts from the
-        measured pose when the monitor resumes).
-
-        PROTECTIVE_STOP (the standard's stop): the command goes to rest within
-        ``ssm.stop_time`` (:meth:`_brake`) and holds zero, the repulsion included.
-        With ``ssm.evade_in_stop`` (beyond ISO/TS 15066, status EVADING) the arm moves
-        toward the evasion of separation_stage.py instead, scaled so that no control sphere
-        and not the tool moves toward any obstacle point, or any tracked person's position
-        predicted over the stopping time, faster than ``ssm.evade_toward_speed``, and within
-        the stale-data speed factor ``speed``.
-        """
-        cfg = self.cfg
-        self._restart = True
-        u = None
-        if cfg.ssm.evade_in_stop:
-            if self._stop_rotation is None:
-                self._stop_rotation = frame.tool_rotation.copy()
-            e_o = orientation_error(self._stop_rotation, frame.tool_rotation)
-            u = self.separation.evasion(frame, theta_c, e_o)
-        if u is None:
-            self._stop_rotation = None
-            flags |= StatusFlags.PROTECTIVE_STOP
-            reason = reason or (f'protective stop: separation {monitor.separation:.3f} m '
-                                f'<= S_p {monitor.protective_distance:.3f} m')
-            u = self._brake(theta_c)
-            return ControlOutput(t, u, status_of(flags), flags, reason, frame,
-                                 links=fields.links, ee=fields.ee, ssm=monitor)
-        self._brake_rate = None
-        flags |= StatusFlags.EVADING
-        reason = reason or (f'evading: separation {monitor.separation:.3f} m '
-                            f'<= S_p {monitor.protective_distance:.3f} m')
-        u = u * speed  # the stale-data speed factor, as every other motion
-        fastest = self.separation.toward_speed(frame, u, obstacles, cfg.ssm.stop_time)
-        if fastest > cfg.ssm.evade_toward_speed:
-            u = u * (cfg.ssm.evade_toward_speed / fastest)
-        limited = self.limiter.apply(u, np.zeros(self.n), theta_c, speed)
-        if limited.at_limit:
-            flags |= StatusFlags.JOINT_LIMIT
-        return ControlOutput(t, limited.u.copy(), status_of(flags), flags, reason, frame,
-                             None, nan3(), e_o, None, u, None, fields.links, fields.ee,
-                             speed_scale=0.0, limited=limited, ssm=monitor)
-
-    def _brake(self, theta_c: np.ndarray) -> np.ndarray:
-        """The protective stop's command: every joint to rest within ``ssm.stop_time`` T_s,
-        at the rate r_j = max(a_j, |u_j(0)| / T_s) fixed when the stop begins (a_j the
-        acceleration limit), |u_j| <- max(0, |u_j| - r_j dt), kept inside the position box."""
-        u = self.limiter.u
-        if self._brake_rate is None:
-            stop_time = self.cfg.ssm.stop_time
-            quick = (np.abs(u) / stop_time if stop_time > 0.0
-                     else np.full(self.n, np.inf))
-            self._brake_rate = np.maximum(self.limits.max_acceleration, quick)
-        u = np.sign(u) * np.maximum(np.abs(u) - self._brake_rate * self.period, 0.0)
-        lo, hi = self.limits.velocity_box(theta_c, self.period)
-        u = np.clip(u, lo, hi)
-        self.limiter.set(u)
-        return u
