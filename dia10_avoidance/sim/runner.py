@@ -296,7 +296,7 @@ class ScenarioRunner:
         summary = summarise(series, sc, model, self._final_target())
         summary['pipeline'] = self._pipeline_summary()
         summary['pipeline']['capture_to_command_ms'] = _percentiles(ages)
-        summary['protective_stop'] = stop.summary(dt)
+        summary['protective_stop'] = {**stop.summary(dt), **_contact_split(series, dt)}
         summary['performance'] = {
             'wall_s': wall, 'real_time_factor': sc.duration / wall if wall > 0 else math.inf,
             'perception_s': frames.perception_s, 'waited_for_perception_s': frames.waited_s,
@@ -346,6 +346,18 @@ class _StopWatch:
     def summary(self, dt: float) -> dict[str, Any]:
         return {'duration_s': len(self.speeds) * dt,
                 'max_approach_speed_m_s': max(self.speeds, default=0.0)}
+
+
+AT_REST = 1e-3  # rad/s: an arm with every joint slower than this is at rest
+
+
+def _contact_split(series: Series, dt: float) -> dict[str, float]:
+    """Contact time (true clearance < 0) while the arm moves, the standard's criterion, and
+    with the arm at rest (every joint below AT_REST), reported apart."""
+    contact = series.clearance < 0.0
+    moving = np.abs(series.velocity).max(axis=1) > AT_REST
+    return {'contact_moving_s': float((contact & moving).sum() * dt),
+            'contact_at_rest_s': float((contact & ~moving).sum() * dt)}
 
 
 def _percentiles(ages: list[float]) -> dict[str, float]:

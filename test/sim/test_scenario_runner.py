@@ -162,3 +162,16 @@ def test_not_back_on_the_task_is_reported_as_none(robot):
     s.e_p[-1, 0] = 0.01  # still 10 mm off at the end
     out = summarise(s, scen, robot, (np.array([0.816, 0.656, 1.337]), np.eye(3)))
     assert out['recovery']['back_time_s'] is None and not out['task']['finished']
+
+
+def test_contact_is_split_by_whether_the_arm_moves():
+    from dia10_avoidance.sim.runner import AT_REST, _contact_split
+    from dia10_avoidance.sim.series import Series
+
+    s = Series.empty(6, 8)
+    s.clearance[:] = [0.1, -0.01, -0.02, -0.01, 0.05, -0.03]
+    s.velocity[:] = 0.0
+    s.velocity[1:3, 2] = 10 * AT_REST  # moving while in contact for two steps
+    split = _contact_split(s, 0.002)
+    assert split == {'contact_moving_s': pytest.approx(0.004),
+                     'contact_at_rest_s': pytest.approx(0.004)}
