@@ -9,12 +9,16 @@ noise model (sim/kinect.py), as 16UC1; eight frames along the walk, cycled.
 1. ``frame_ms.<WxH>``: in-process time of one frame through the code of both nodes (wall
    time; ``cpu_p50`` is the thread's CPU time):
    decoding the image buffer, eq. (23)-(24) with range gate and workspace crop, the body
-   geometry at q, body removal, influence crop, voxel grid, cap.
+   geometry at q, body removal, influence crop, voxel grid, cap, and the monitor's output
+   out to cloud_filter.monitor_range (core/perception/monitor_cloud.py) when the profile
+   has it; ``frame_ms_without_monitor`` is the same without that output.
 2. ``latency_ms``: frame in -> obstacles out through the two real node processes
    (depth_ingest, cloud_filter) over Fast DDS on a private ROS_DOMAIN_ID (loopback only):
    images and camera_info published at ``--rate`` Hz, joint states at 100 Hz; latency is
-   the receipt time of obstacles/points minus the image stamp; ``dropped_frames`` counts
-   images with no output. The nodes' RSS growth over the run is reported too.
+   the receipt time of the monitor's output (obstacles/monitor, published after
+   obstacles/points: both filters' work) minus the image stamp; ``dropped_frames`` counts
+   images with no output. ``without_monitor``: a second node run with monitor_range 0, on
+   obstacles/points. The nodes' RSS growth over the run is reported too.
 3. ``rss_growth_mb``: RSS of this process after ``--memory-frames`` frames in-process
    (with the PointCloud2 conversions of the nodes) minus after a warm-up.
 
@@ -41,6 +45,7 @@ from dia10_avoidance.core.perception.depth_projection import (
     Extrinsics,
     depth_image,
 )
+from dia10_avoidance.core.perception.monitor_cloud import MonitorCloud
 from dia10_avoidance.core.perception.occlusion import filter_with_shadows
 
 from ..nodes import _blas_threads
@@ -78,8 +83,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 class Pipeline:
     """The code of depth_ingest + cloud_filter for one camera model, in-process."""
 
-    def __init__(self, profile, robot: RobotModel, camera: DepthCamera, method: str) -> None:
+    def __init__(self, profile, robot: RobotModel, camera: DepthCamera, method: str,
+                 monitor: bool = True) -> None:
         di, cf = profile['depth_ingest'], profile['cloud_filter']
+        # the monitor's output (core/perception/monitor_cloud.py), as cloud_filter makes it
+        self.monitor = (MonitorCloud(robot, method, profile.robot.sphere_spacing, cf.padding,
+                                     cf.monitor_range, cf.monitor_voxel_size,
+                                     cf.monitor_max_points)
+                        if monitor and cf.monitor_range > 0.0 else None)
         rotation = rpy_to_matrix(*di.camera_rpy)
         ext = Extrinsics(rotation, np.array(di.camera_position))
         self.projector = DepthProjector(camera.model, ext, di.min_range, di.max_range,
@@ -96,10 +107,15 @@ class Pipeline:
         depth = depth_image(buffer, '16UC1', self.width, self.height, 2 * self.width)
         points = self.projector.project(depth, self.out)
         depth_m, step, viewpoint = self.shadows
+        geometry = self.filter.geometry(q)
         if depth_m > 0.0:
-            return points, filter_with_shadows(self.filter, points, self.filter.geometry(q),
-                                               viewpoint, depth_m, step)
-        return points, self.filter.apply(points, self.filter.geometry(q))
+            result = filter_with_shadows(self.filter, points, geometry, viewpoint, depth_m,
+                                         step)
+        else:
+            result = self.filter.apply(points, geometry)
+        if self.monitor is not None:
+            self.monitored = self.monitor.apply(points, geometry).points.shape[0]
+        return points, result
 
 
 def scene_frames(robot: RobotModel, q: np.ndarray, width: int, count: int = 8,
@@ -136,11 +152,11 @@ def rss_mb(pid: int | str = 'self') -> float:
 
 
 # 1. in-process time per frame -------------------------------------------------------------
-def frame_times(profile, robot, q, method: str, frames: int) -> dict:
+def frame_times(profile, robot, q, method: str, frames: int, monitor: bool = True) -> dict:
     out = {}
     for name, width in RESOLUTIONS.items():
         cam, images = scene_frames(robot, q, width)
-        pipe = Pipeline(profile, robot, cam, method)
+        pipe = Pipeline(profile, robot, cam, method, monitor)
         for buf in images:  # warm-up
             pipe(buf, q)
         times, cpu, raw, kept = [], [], [], []
@@ -156,8 +172,11 @@ def frame_times(profile, robot, q, method: str, frames: int) -> dict:
         # sharing with other processes does not inflate
         out[name] = dict(percentiles(times), cpu_p50=round(float(np.median(cpu)), 3),
                          frames=frames, raw_points=int(np.median(raw)),
-                         obstacle_points=int(np.median(kept)))
-        print(f'  {name}: ingest + filter p50 {out[name]["p50"]:.2f} ms, '
+                         obstacle_points=int(np.median(kept)),
+                         monitor_points=getattr(pipe, 'monitored', 0))
+        with_monitor = 'with' if pipe.monitor is not None else 'without'
+        print(f'  {name} ({with_monitor} the monitor output): ingest + filter p50 '
+              f'{out[name]["p50"]:.2f} ms, '
               f'p99 {out[name]["p99"]:.2f} ms (CPU p50 {out[name]["cpu_p50"]:.2f} ms; '
               f'{out[name]["raw_points"]} raw points -> '
               f'{out[name]["obstacle_points"]} obstacle points)', flush=True)
@@ -213,6 +232,28 @@ def memory_growth(profile, robot, q, method: str, frames: int, resolution: str) 
             'rss_growth_mb': growth}
 
 
+def _node_run(profile_path: Path, changes: dict, robot, q, joints, args, topic: str) -> dict:
+    """Latency through the real nodes with the profile's cloud_filter section changed,
+    measured on ``topic`` (the monitor's output comes after the fields' points)."""
+    from ._perception_nodes import node_latency
+
+    node_profile = profile_path
+    if changes:
+        import yaml
+
+        doc = yaml.safe_load(profile_path.read_text())
+        section = doc.setdefault('cloud_filter', {}).setdefault('ros__parameters', {})
+        section.update(changes)
+        node_profile = Path(tempfile.mkdtemp(prefix='dia10_bench_')) / 'profile.yaml'
+        node_profile.write_text(yaml.safe_dump(doc))
+    lat = node_latency(node_profile, robot, q, joints, args, topic)
+    print(f'  nodes, {topic}: latency p50 {lat["p50"]} ms, p99 {lat["p99"]} ms, '
+          f'{lat["dropped_frames"]} dropped', flush=True)
+    return {'latency_ms': {k: lat[k] for k in ('p50', 'p99', 'mean', 'max')},
+            'latency': {k: v for k, v in lat.items() if k not in ('p50', 'p99', 'mean', 'max')},
+            'latency_topic': topic, 'dropped_frames': lat['dropped_frames']}
+
+
 def run(args: argparse.Namespace) -> dict:
     profile_path = resolve(args.profile)
     profile = load_profile(profile_path)
@@ -225,25 +266,22 @@ def run(args: argparse.Namespace) -> dict:
     blas = _blas_threads.limit(1)  # as in the nodes
     print(f'perception benchmark ({method}, load average {os.getloadavg()[0]:.2f}, BLAS: '
           f'{blas}):', flush=True)
-    result: dict = {'method': method, 'blas_threads': blas,
-                    'frame_ms': frame_times(profile, robot, q, method, args.frames),
-                    'render_ms': render_times(robot, q, max(10, args.frames // 10))}
+    monitor = profile['cloud_filter'].monitor_range > 0.0
+    result: dict = {'method': method, 'blas_threads': blas, 'monitor_output': monitor,
+                    'frame_ms': frame_times(profile, robot, q, method, args.frames)}
+    if monitor:
+        result['frame_ms_without_monitor'] = frame_times(profile, robot, q, method,
+                                                         args.frames, monitor=False)
+    result['render_ms'] = render_times(robot, q, max(10, args.frames // 10))
     if args.latency_frames > 0:
-        node_profile = profile_path
-        if args.method:
-            import yaml
-
-            doc = yaml.safe_load(profile_path.read_text())
-            doc['cloud_filter']['ros__parameters']['method'] = args.method
-            node_profile = Path(tempfile.mkdtemp(prefix='dia10_bench_')) / 'profile.yaml'
-            node_profile.write_text(yaml.safe_dump(doc))
-        from ._perception_nodes import node_latency
-
-        lat = node_latency(node_profile, robot, q, robot_cfg.joints, args)
-        result['latency_ms'] = {k: lat[k] for k in ('p50', 'p99', 'mean', 'max')}
-        result['latency'] = {k: v for k, v in lat.items()
-                             if k not in ('p50', 'p99', 'mean', 'max')}
-        result['dropped_frames'] = lat['dropped_frames']
+        changes = {'method': args.method} if args.method else {}
+        result.update(_node_run(profile_path, changes, robot, q, robot_cfg.joints, args,
+                                'obstacles/monitor' if monitor else 'obstacles/points'))
+        if monitor:  # the same without the monitor's output: the fields' points only
+            without = _node_run(profile_path, {**changes, 'monitor_range': 0.0}, robot, q,
+                                robot_cfg.joints, args, 'obstacles/points')
+            result['without_monitor'] = {k: without[k] for k in ('latency_ms',
+                                                                 'dropped_frames')}
     if args.memory_frames > 0:
         mem = memory_growth(profile, robot, q, method, args.memory_frames,
                             args.memory_resolution)

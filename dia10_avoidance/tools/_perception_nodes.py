@@ -3,7 +3,8 @@ cloud_filter processes (dia10-bench perception's ``latency_ms``).
 
 The bench publishes the benchmark scene's 16UC1 images with their CameraInfo at ``--rate``
 and the robot's joint states at 100 Hz, on a private ROS_DOMAIN_ID (loopback only), and
-takes as latency the receipt time of obstacles/points minus the image stamp;
+takes as latency the receipt time of obstacles/points (or of the topic given: cloud_filter's
+monitor output, published after the fields' points) minus the image stamp;
 ``dropped_frames`` counts images with no output. The nodes' RSS growth over the run is
 reported too. The nodes run in a ProcessGroup: they are stopped on every exit path.
 """
@@ -79,7 +80,8 @@ def _fastdds_environment(shm_segment_mb: int | None, logs: Path):
 class _Probe:
     """The bench's publishers and subscriptions on its node."""
 
-    def __init__(self, node, info, msgs, joint_names, positions) -> None:
+    def __init__(self, node, info, msgs, joint_names, positions,
+                 topic: str = 'obstacles/points') -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.qos import QoSProfile, qos_profile_sensor_data
         from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2
@@ -97,8 +99,7 @@ class _Probe:
         self._k = 0
         self._lock = threading.Lock()
         self._stamp_ns = stamp_to_ns
-        node.create_subscription(PointCloud2, 'obstacles/points', self._on_points,
-                                 QoSProfile(depth=50))
+        node.create_subscription(PointCloud2, topic, self._on_points, QoSProfile(depth=50))
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
         self.image_pub = node.create_publisher(Image, 'camera/depth/image_raw',
                                                qos_profile_sensor_data)
@@ -152,7 +153,8 @@ class _Probe:
                 for name, values in self.diagnostics.items()}
 
 
-def node_latency(profile_path: Path, robot, q, joint_names, args) -> dict:
+def node_latency(profile_path: Path, robot, q, joint_names, args,
+                 topic: str = 'obstacles/points') -> dict:
     """Latency through the two node processes (see the module docstring)."""
     info, msgs = _messages(robot, q, RESOLUTIONS[args.latency_resolution])
     positions = q[robot.joint_index(joint_names)]
@@ -165,7 +167,7 @@ def node_latency(profile_path: Path, robot, q, joint_names, args) -> dict:
             group.start(name, [sys.executable, '-m', f'dia10_avoidance.nodes.{name}',
                                '--ros-args', '--params-file', str(profile_path)], env,
                         logs / f'{name}.log')
-        probe = _Probe(ros.node, info, msgs, list(joint_names), positions)
+        probe = _Probe(ros.node, info, msgs, list(joint_names), positions, topic)
         try:
             probe.start(args.rate)
             result = _measure(probe, group, args, logs)
@@ -185,7 +187,7 @@ def _measure(probe: _Probe, group: ProcessGroup, args, logs: Path) -> dict:
     while not probe.received:  # discovery and start-up: wait for the first output
         group.check(str(logs))
         if time.monotonic() > deadline:
-            raise RuntimeError(f'no obstacles/points within 90 s; see {logs}')
+            raise RuntimeError(f'no output within 90 s; see {logs}')
         time.sleep(0.05)
     time.sleep(1.0)  # let the pipeline settle
     counts0 = probe.counts()
