@@ -32,3 +32,16 @@ def test_the_monitor_sees_out_to_its_range_where_the_fields_do_not(robot):
     small = MonitorCloud(robot, 'spheres', 0.1, 0.03, 3.0, 0.05, 300).apply(pts, geometry)
     assert small.points.shape[0] == 300
     assert _body_distance(robot, q, small.points).max() <= np.sort(d_wide)[300] + 0.1
+
+
+def test_a_large_cloud_is_strided_to_the_monitors_input_bound(robot):
+    from dia10_avoidance.core.perception import monitor_cloud
+
+    q = robot.neutral()
+    monitor = MonitorCloud(robot, 'spheres', 0.1, 0.03, 3.0, 0.05, 100000)
+    rng = np.random.default_rng(1)
+    n = 3 * monitor_cloud.MAX_INPUT - 5  # k = 3
+    pts = rng.uniform([-3.0, -3.0, 0.0], [3.0, 3.0, 2.5], size=(n, 3)).astype(np.float32)
+    out = monitor.apply(pts, monitor.filter.geometry(q)).points
+    taken = {tuple(p) for p in pts[::3]}
+    assert out.shape[0] > 1000 and all(tuple(p) in taken for p in out)
