@@ -31,7 +31,6 @@ from dia10_avoidance.core.model.kinematics import RobotModel
 from dia10_avoidance.core.perception.body_filter import BodyFilter, FilterResult
 from dia10_avoidance.core.perception.body_geometry import BodyGeometry
 
-
 MAX_INPUT = 20_000  # points of a cloud the monitor classifies at most (a stride beyond)
 
 
