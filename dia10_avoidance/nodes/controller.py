@@ -3,7 +3,10 @@
 The control loop runs in its own thread on absolute monotonic deadlines (``rate_hz``,
 optionally SCHED_FIFO with ``realtime_priority``). It takes the newest joint_states itself
 each cycle (the controlled joints picked by name); ROS callbacks only hand over the newest
-obstacles/points (PointCloud2 in the base frame, grouped and indexed once per cloud) and
+obstacles/points (PointCloud2 in the base frame, grouped and indexed once per cloud, timed
+by its header.stamp: the depth image's capture, mapped onto the loop's monotonic clock
+through the node's clock, so use_sim_time with a bag's /clock; a stamp more than
+safety.stamp_future_tolerance ahead or safety.max_stamp_age behind is dropped and counted) and
 goal_pose (PoseStamped in the base frame, reached along a smooth path). Each cycle it steps
 the core ReactiveController and publishes the joint velocity command
 (std_msgs/Float64MultiArray, rad/s, in robot.controlled_joints order) on
@@ -12,7 +15,7 @@ forward_velocity_controller/commands.
 Status (std_msgs/Int8 on ~/status, on change and at ``status_rate_hz``): 0 normal,
 1 avoiding, 2 decelerating near a singularity, 3 at a joint limit, 4 obstacle data stale,
 5 joint state stale, 6 paused, 7 halted, 8 protective stop, 9 speed reduced (SSM), 10
-escaping. Services: ~/pause (std_srvs/SetBool: true pauses,
+escaping, 11 evading (SSM, opt-in). Services: ~/pause (std_srvs/SetBool: true pauses,
 false resumes from pause or halt) and ~/stop (std_srvs/Trigger: halt, latched). Safe
 behaviour: joint state older than safety.joint_state_timeout_cycles cycles, or not
 finite, gives a zero command; obstacle data older than safety.obstacle_timeout (or none yet)
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import array
 from collections import deque
+from collections.abc import Callable
 import contextlib
 import gc
 import re
@@ -47,15 +51,26 @@ from visualization_msgs.msg import MarkerArray
 
 from dia10_avoidance.core.config.controller import ControllerConfig
 from dia10_avoidance.core.config.profile import urdf_xml
+from dia10_avoidance.core.config.ranges import check_node_profile, monitor_input, params_files
 from dia10_avoidance.core.control.controller import ControlOutput, ReactiveController
+from dia10_avoidance.core.control.inputs import capture_time
 from dia10_avoidance.core.control.loop_timing import loop_timing
 from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix
-from dia10_avoidance.io.messages import JointPicker, MessageError, cloud_to_xyz, take_newest
+from dia10_avoidance.io.messages import (
+    JointPicker,
+    MessageError,
+    NonFiniteJointStateError,
+    cloud_to_xyz,
+    stamp_to_ns,
+    take_newest,
+)
 
 from ._controller_messages import (
     control_markers,
     cycle_values,
+    goal_pose,
+    obstacle_values,
     ssm_status,
     text,
     tracking_status,
@@ -80,13 +95,17 @@ class Controller(Node):
     def __init__(self) -> None:
         super().__init__('controller')
         robot_cfg, cfg = declare_config(self, ControllerConfig)
+        # its ranges against cloud_filter's in the same profile (core/config/ranges.py)
+        check_node_profile(params_files(sys.argv), 'controller', cfg)
         self.cfg: ControllerConfig = cfg
         self.base_frame = robot_cfg.base_frame
         model = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
                                             robot_cfg.tool_frame, robot_cfg.base_frame)
         q_template = model.neutral()
         q_template[model.joint_index(robot_cfg.joints)] = robot_cfg.start_configuration
-        self.ctrl = ReactiveController(model, cfg, robot_cfg.sphere_spacing, q_template)
+        # the monitor and the tracker on their own input out to its range, when they run
+        self.ctrl = ReactiveController(model, cfg, robot_cfg.sphere_spacing, q_template,
+                                       monitor_input=monitor_input(cfg))
         self.picker = JointPicker(robot_cfg.controlled_joints)
         self.period = 1.0 / cfg.rate_hz
         sys.setswitchinterval(_SWITCH_INTERVAL)
@@ -95,12 +114,18 @@ class Controller(Node):
         self._lock = threading.Lock()
         self._theta: tuple[np.ndarray, float] | None = None
         self._obstacles: ObstacleSet | None = None
+        self._monitor: ObstacleSet | None = None
         self._requests: deque = deque()
-        self.dropped = {'joint_states': 0, 'obstacles': 0, 'goal': 0}
+        self.dropped = {'joint_states': 0, 'obstacles': 0, 'monitor': 0, 'obstacle_stamp': 0,
+                        'goal': 0}
         self.cloud_ms: deque[float] = deque(maxlen=300)  # arrival to hand-over, per cloud
+        # capture (the depth image's stamp) to the first command that used it, per cloud
+        self.capture_ms: deque[float] = deque(maxlen=300)
+        self._used: ObstacleSet | None = None
         self._yield_until = 0.0  # monotonic s: the current callback job stops yielding then
         self._last_out: ControlOutput | None = None
         self._last_status: int | None = None
+        self._ssm_state = None  # the monitor's state of the last monitored cycle
         self._logged: dict[tuple, float] = {}  # (code, reason) -> when last logged
         self._next_status = 0.0
         self._realtime_said = False
@@ -124,6 +149,8 @@ class Controller(Node):
         self._joint_sub = self._state_node.create_subscription(
             JointState, self.resolve_topic_name(cfg.topics.joint_states), _never, 1)
         self.create_subscription(PointCloud2, cfg.topics.obstacles, self._on_cloud, 1)
+        if self.ctrl.monitor_input:
+            self.create_subscription(PointCloud2, cfg.topics.monitor, self._on_monitor, 1)
         self.create_subscription(PoseStamped, cfg.topics.goal, self._on_goal, 10)
         self.taken_subscriptions = (self._joint_sub,)  # counted by nodes/_liveness.py
         self.event_inputs = {self.resolve_topic_name(cfg.topics.goal)}
@@ -166,7 +193,7 @@ class Controller(Node):
         except MessageError as exc:
             with self._lock:
                 self.dropped['joint_states'] += 1
-            if 'finite' in str(exc):  # a bad state stops the arm at once
+            if isinstance(exc, NonFiniteJointStateError):  # a bad state stops the arm at once
                 self._theta = (np.full(len(self.picker.names), np.nan), now)
             self.get_logger().warning(f'dropped joint_states: {exc}',
                                       throttle_duration_sec=1.0)
@@ -187,42 +214,56 @@ class Controller(Node):
             self.get_logger().info(f'callbacks: SCHED_FIFO priority {priority}')
 
     def _on_cloud(self, msg: PointCloud2) -> None:
+        built = self._receive(msg, 'obstacles', self.ctrl.observe)
+        if built is not None:
+            with self._lock:
+                self._obstacles = built
+
+    def _on_monitor(self, msg: PointCloud2) -> None:
+        built = self._receive(msg, 'monitor', self.ctrl.observe_monitor)
+        if built is not None:
+            with self._lock:
+                self._monitor = built
+
+    def _receive(self, msg: PointCloud2, what: str,
+                 observe: Callable[..., ObstacleSet]) -> ObstacleSet | None:
+        """One cloud, grouped and indexed (and tracked, when escape or SSM is on) at its
+        capture time: age, staleness and the tracker's time steps follow the camera. None:
+        dropped (a stamp out of range, a malformed cloud), counted and logged."""
         now = time.monotonic()
         self._yield_until = now + _YIELD_BUDGET
         pause = self._yield_to_loop  # the loop runs between the pieces of this work
         pause()
+        safety = self.cfg.safety
+        captured = capture_time(stamp_to_ns(msg.header.stamp),
+                                self.get_clock().now().nanoseconds, now,
+                                safety.stamp_future_tolerance, safety.max_stamp_age)
+        if captured.time is None:  # a clock out of step, or a bag without use_sim_time
+            with self._lock:
+                self.dropped['obstacle_stamp'] += 1
+            self.get_logger().warning(f'dropped a {what} cloud: {captured.reason}',
+                                      throttle_duration_sec=1.0)
+            return None
         try:
             if msg.header.frame_id not in ('', self.base_frame):
                 raise MessageError(f'frame {msg.header.frame_id!r} is not {self.base_frame!r}')
             points = cloud_to_xyz(msg)
         except MessageError as exc:
             with self._lock:
-                self.dropped['obstacles'] += 1
-            self.get_logger().warning(f'dropped an obstacle cloud: {exc}',
+                self.dropped[what] += 1
+            self.get_logger().warning(f'dropped a {what} cloud: {exc}',
                                       throttle_duration_sec=1.0)
-            return
-        # grouped and indexed once per cloud (and tracked, when escape or SSM is on)
-        built = self.ctrl.observe(points, now, pause)
-        with self._lock:
-            self._obstacles = built
+            return None
+        built = observe(points, captured.time, pause)
         self.cloud_ms.append((time.monotonic() - now) * 1e3)
+        return built
 
     def _yield_to_loop(self) -> None:
         if time.monotonic() < self._yield_until:
             self.loop.yield_to_cycle(_PIECE)
 
     def _on_goal(self, msg: PoseStamped) -> None:
-        p, o = msg.pose.position, msg.pose.orientation
-        position = np.array([p.x, p.y, p.z])
-        quat = np.array([o.x, o.y, o.z, o.w])
-        norm = float(np.linalg.norm(quat))
-        problem = None
-        if msg.header.frame_id not in ('', self.base_frame):
-            problem = f'frame {msg.header.frame_id!r} is not {self.base_frame!r}'
-        elif not (np.isfinite(position).all() and np.isfinite(quat).all()):
-            problem = 'not finite'
-        elif abs(norm - 1.0) > 0.01:
-            problem = f'quaternion norm {norm:.4f} is not 1'
+        position, quat, problem = goal_pose(msg, self.base_frame)
         if problem is not None:
             with self._lock:
                 self.dropped['goal'] += 1
@@ -256,6 +297,7 @@ class Controller(Node):
         theta = self._theta
         with self._lock:
             obstacles = self._obstacles
+            monitor = self._monitor
             requests = list(self._requests)
             self._requests.clear()
         ctrl = self.ctrl
@@ -269,12 +311,15 @@ class Controller(Node):
             elif req[0] == 'halt':
                 ctrl.halt()
         if theta is None:
-            out = ctrl.step(None, obstacles, now)
+            out = ctrl.step(None, obstacles, now, monitor=monitor)
         else:
-            out = ctrl.step(theta[0], obstacles, now, theta[1])
+            out = ctrl.step(theta[0], obstacles, now, theta[1], monitor)
         cmd = self._cmd
         cmd.data = array.array('d', out.u.tobytes())
         self.cmd_pub.publish(cmd)
+        if obstacles is not None and obstacles is not self._used:
+            self._used = obstacles
+            self.capture_ms.append((time.monotonic() - obstacles.time) * 1e3)
         code = int(out.status)
         if code != self._last_status or now >= self._next_status:
             self.status_pub.publish(Int8(data=code))
@@ -287,6 +332,12 @@ class Controller(Node):
                                        + (f' ({out.reason})' if out.reason else ''))
             self._last_status = code
         self._last_out = out
+        ssm = out.ssm
+        if ssm is not None and ssm.state is not self._ssm_state:
+            # the monitor's own transitions, whatever status ranks above them
+            self._ssm_state = ssm.state
+            self.get_logger().info(f'monitor {ssm.state.name}: separation '
+                                   f'{ssm.separation:.3f} m, S_p {ssm.protective_distance:.3f} m')
         if not self._realtime_said and self.cfg.realtime_priority > 0:
             self._realtime_said = True
             if self.loop.realtime_error:
@@ -299,6 +350,9 @@ class Controller(Node):
         if not self.context.ok():
             return
         self.get_logger().error(f'control cycle failed: {exc!r}', throttle_duration_sec=1.0)
+        # the zero below is the command the robot got: the next cycle's acceleration limit
+        # starts from it, and the reference from the measured pose
+        self.ctrl.command_failed()
         with contextlib.suppress(Exception):  # a failed cycle must not leave a command
             self.cmd_pub.publish(Float64MultiArray(data=[0.0] * self.ctrl.n))
 
@@ -321,13 +375,10 @@ class Controller(Node):
         with self._lock:
             values.update({f'dropped.{k}': v for k, v in self.dropped.items()})
             obstacles = self._obstacles
+            monitor = self._monitor
         level, message = cycle_values(out, values)
-        if self.cloud_ms:
-            values['obstacles.handover_max_ms'] = max(self.cloud_ms)
-        if obstacles is not None:
-            values['obstacles.count'] = len(obstacles)
-            values['obstacles.points'] = obstacles.count
-            values['obstacles.age_s'] = obstacles.age(time.monotonic())
+        values.update(obstacle_values(list(self.cloud_ms), list(self.capture_ms), obstacles,
+                                      monitor, time.monotonic()))
         status = DiagnosticStatus(level=level, name='controller: control loop',
                                   hardware_id='controller', message=message,
                                   values=[KeyValue(key=k, value=text(v))
@@ -335,8 +386,9 @@ class Controller(Node):
         msg = DiagnosticArray(status=[status])
         if self.ctrl.ssm is not None:
             msg.status.append(ssm_status(out))
-        if self.ctrl.tracker is not None and obstacles is not None:
-            msg.status.append(tracking_status(out, obstacles))
+        tracked = monitor if self.ctrl.monitor_input else obstacles
+        if self.ctrl.tracker is not None and tracked is not None:
+            msg.status.append(tracking_status(out, tracked))
         msg.header.stamp = self.get_clock().now().to_msg()
         self._yield_to_loop()
         self.diag_pub.publish(msg)

@@ -11,8 +11,10 @@ configured from the same profile sections, on a simulated clock:
   the joint state of t_c (Steps 1-6; the cloud_filter section; several cameras fused as
   cloud_filter does) -> :meth:`ReactiveController.observe` (controller.obstacles);
 - pipeline latency: a frame's obstacles reach the controller at t_c + latency (default one
-  camera period, ``pipeline.latency``), and their ``time`` is that arrival, as in the
-  controller node;
+  camera period, ``pipeline.latency``), and their ``time`` is the capture t_c (fused
+  frames: their oldest input's), as in the controller node, which times a cloud by its
+  stamp; the summary's ``pipeline.capture_to_command_ms`` is t - t_c at the first cycle
+  that uses each frame (p50, p99);
 - control (controller.rate_hz, 500 Hz): :meth:`ReactiveController.step` with the joint
   state of this instant -> :class:`JointIntegrator` (theta_dot = u, eq. 1; the mock_robot
   section: velocity limits, watchdog).
@@ -42,17 +44,19 @@ import numpy as np
 
 from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.control.obstacles import ObstacleSet
+from dia10_avoidance.core.control.status import ControllerStatus
 from dia10_avoidance.core.model.body import capsules
 from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix
 from dia10_avoidance.core.perception.cloud_fusion import CloudFusion
 from dia10_avoidance.core.perception.depth_projection import depth_image
 from dia10_avoidance.core.perception.occlusion import filter_with_shadows
 
-from .clearance import capsule_distances
+from .clearance import approach_speed, capsule_distances
 from .core_objects import (
     build_body_filter,
     build_controller,
     build_drive,
+    build_monitor,
     build_projector,
     robot_model,
     start_configuration,
@@ -106,8 +110,9 @@ class _FramesInFlight:
             self.pending.append((arrival, self.next, job))
             self.next += 1
 
-    def arrived(self, t: float) -> tuple[bool, ObstacleSet | None]:
-        """(whether a frame arrived by ``t``, the obstacles of the newest that did)."""
+    def arrived(self, t: float) -> tuple[bool, tuple | None]:
+        """(whether a frame arrived by ``t``, the (obstacles, monitor) sets of the newest
+        that did)."""
         arrived = [p for p in self.pending if p[0] <= t + _EPS]
         if not arrived:
             return False, None
@@ -139,6 +144,9 @@ class ScenarioRunner:
         # work area, which two threads must not share.
         self.perception_model = robot_model(scenario)
         self.filter = build_body_filter(scenario, self.perception_model)
+        # the monitor's own output out to its range, when the controller takes it
+        self.monitor = (build_monitor(scenario, self.perception_model)
+                        if self.ctrl.monitor_input else None)
         self.drive = build_drive(scenario, self.model, self.q)
         self.q[self.model.ctrl_q] = self.drive.theta
         self.cameras = scenario.cameras
@@ -148,6 +156,7 @@ class ScenarioRunner:
         self.rngs = [np.random.default_rng(s) for s in seeds]
         cf = scenario.section('cloud_filter')
         self.fusion = CloudFusion(len(self.cameras), round(cf.fusion_max_age * 1e9))
+        self.monitor_fusion = CloudFusion(len(self.cameras), round(cf.fusion_max_age * 1e9))
         # occlusion shadows (core/perception/occlusion.py): the viewpoints are the cameras'
         # poses, the extrinsics depth_ingest is given (cloud_filter.viewpoints in a live cell)
         self.occlusion_depth, self.occlusion_step = cf.occlusion_depth, cf.occlusion_step
@@ -162,9 +171,11 @@ class ScenarioRunner:
         self.logs = {c.name: CameraLog() for c in self.cameras}
 
     # perception ---------------------------------------------------------------------------
-    def capture(self, index: int, t_c: float, q: np.ndarray) -> np.ndarray:
+    def capture(self, index: int, t_c: float, q: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray | None]:
         """One frame of camera ``index`` at time t_c with the robot at ``q``, through
-        ingest and filter: the obstacle points the controller will get (k x 3, base frame).
+        ingest and filter: the obstacle points the controller will get (k x 3, base frame)
+        and the monitor's (None without a monitor output).
 
         Frames of one camera must be captured in time order (the noise generator and the
         fusion state advance with each frame)."""
@@ -191,19 +202,32 @@ class ScenarioRunner:
             others = self.fusion.update(index, round(t_c * 1e9), out)
             if others:
                 out = self.filter.apply(np.concatenate([out, *others]), geometry).points
+        monitor = None
+        if self.monitor is not None:  # as cloud_filter's monitor output
+            monitor = self.monitor.apply(points, geometry).points
+            if self.monitor_fusion.sources > 1:
+                others = self.monitor_fusion.update(index, round(t_c * 1e9), monitor)
+                if others:
+                    monitor = self.monitor.apply(np.concatenate([monitor, *others]),
+                                                 geometry).points
         log = self.logs[cam.name]
         log.frames += 1
         log.points_raw += int(points.shape[0])
         log.points_out += int(out.shape[0])
-        return out
+        return out, monitor
 
-    def _perceive(self, index: int, t_c: float, q: np.ndarray,
-                  arrival: float) -> tuple[np.ndarray, float]:
+    def _perceive(self, index: int, t_c: float, q: np.ndarray) -> tuple[tuple, float]:
         w = time.perf_counter()
-        pts = self.capture(index, t_c, q)
-        # as the controller node's cloud callback does (with the tracker when it is on)
-        obstacles = self.ctrl.observe(pts, arrival)
-        return obstacles, time.perf_counter() - w
+        pts, monitor_pts = self.capture(index, t_c, q)
+        many = self.fusion.sources > 1
+        # as the controller node's cloud callbacks do (with the tracker when it is on):
+        # timed by the capture (fused: the oldest input's), not the arrival
+        obstacles = self.ctrl.observe(pts, self.fusion.oldest_ns * 1e-9 if many else t_c)
+        monitor = None
+        if monitor_pts is not None:
+            monitor = self.ctrl.observe_monitor(
+                monitor_pts, self.monitor_fusion.oldest_ns * 1e-9 if many else t_c)
+        return (obstacles, monitor), time.perf_counter() - w
 
     def run(self) -> RunResult:
         """Run the scenario to its end.
@@ -223,14 +247,17 @@ class ScenarioRunner:
         frames = _FramesInFlight(sorted((float(t_c), i) for i, c in enumerate(self.cameras)
                                         for t_c in c.frame_times(sc.duration)))
         obstacles: ObstacleSet | None = None
+        monitor: ObstacleSet | None = None
         shapes = model.shapes
         evaluated = np.zeros(steps, dtype=bool)
         last_clearance = -math.inf
+        stop = _StopWatch()
+        ages: list[float] = []  # capture to the first command that uses it, s
         wall0 = time.perf_counter()
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix='perception') as worker:
             def submit(i: int, t_c: float) -> tuple[float, Future]:
                 arrival = t_c + sc.latency(self.cameras[i])
-                return arrival, worker.submit(self._perceive, i, t_c, self.q.copy(), arrival)
+                return arrival, worker.submit(self._perceive, i, t_c, self.q.copy())
 
             for k in range(steps):
                 t = k * dt
@@ -239,10 +266,11 @@ class ScenarioRunner:
                 # 2. the newest frame that has arrived becomes the controller's obstacles
                 arrived, newest = frames.arrived(t)
                 if arrived:
-                    obstacles = newest
+                    obstacles, monitor = newest
+                    ages.append(t - obstacles.time)
                 # 3. control with the joint state of this instant
                 theta = drive.theta.copy()
-                out = ctrl.step(theta, obstacles, t, t)
+                out = ctrl.step(theta, obstacles, t, t, monitor)
                 # 4. record
                 _record(series, k, t, theta, drive.velocity, out)
                 # The true clearance at every step while it is below CLOSE, else every
@@ -254,13 +282,21 @@ class ScenarioRunner:
                     last_clearance = self._clearance(series, k, capsules(shapes, state), t)
                     evaluated[k] = True
                 # 5. the drive executes the command until the next cycle
+                stopping = out.status is ControllerStatus.PROTECTIVE_STOP
+                before = capsules(shapes, model.compute(self.q, jacobians=False)) \
+                    if stopping else None
                 drive.command(out.u, t)
                 self.q[model.ctrl_q] = drive.step(t + dt, dt)
+                if stopping:
+                    after = capsules(shapes, model.compute(self.q, jacobians=False))
+                    stop.note(approach_speed(before, after, self.people.capsules(t), dt))
             frames.finish()
         _fill_skipped(series, evaluated)
         wall = time.perf_counter() - wall0
         summary = summarise(series, sc, model, self._final_target())
         summary['pipeline'] = self._pipeline_summary()
+        summary['pipeline']['capture_to_command_ms'] = _percentiles(ages)
+        summary['protective_stop'] = {**stop.summary(dt), **_contact_split(series, dt)}
         summary['performance'] = {
             'wall_s': wall, 'real_time_factor': sc.duration / wall if wall > 0 else math.inf,
             'perception_s': frames.perception_s, 'waited_for_perception_s': frames.waited_s,
@@ -295,6 +331,41 @@ class ScenarioRunner:
         if cfg.reference.mode == 'waypoints':
             return np.full(3, np.nan), rot  # a loop never finishes
         return np.array(cfg.goal_position, dtype=float), rot
+
+
+class _StopWatch:
+    """During PROTECTIVE_STOP: the largest speed at which any robot part approaches any
+    person, from the true geometry (clearance.approach_speed), per cycle."""
+
+    def __init__(self) -> None:
+        self.speeds: list[float] = []
+
+    def note(self, speed: float) -> None:
+        self.speeds.append(speed)
+
+    def summary(self, dt: float) -> dict[str, Any]:
+        return {'duration_s': len(self.speeds) * dt,
+                'max_approach_speed_m_s': max(self.speeds, default=0.0)}
+
+
+AT_REST = 1e-3  # rad/s: an arm with every joint slower than this is at rest
+
+
+def _contact_split(series: Series, dt: float) -> dict[str, float]:
+    """Contact time (true clearance < 0) while the arm moves, the standard's criterion, and
+    with the arm at rest (every joint below AT_REST), reported apart."""
+    contact = series.clearance < 0.0
+    moving = np.abs(series.velocity).max(axis=1) > AT_REST
+    return {'contact_moving_s': float((contact & moving).sum() * dt),
+            'contact_at_rest_s': float((contact & ~moving).sum() * dt)}
+
+
+def _percentiles(ages: list[float]) -> dict[str, float]:
+    """p50 and p99 of ages (s) in ms (NaN without any)."""
+    if not ages:
+        return {'p50': math.nan, 'p99': math.nan}
+    p50, p99 = np.percentile(np.array(ages) * 1e3, [50.0, 99.0])
+    return {'p50': float(p50), 'p99': float(p99)}
 
 
 def run_scenario(scenario: Scenario) -> RunResult:

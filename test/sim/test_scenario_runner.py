@@ -49,7 +49,7 @@ def test_another_seed_gives_other_noise(short):
     a = ScenarioRunner(short.variant(duration=0.1))
     b = ScenarioRunner(short.variant(duration=0.1, seed=8))
     q = a.q.copy()
-    pa, pb = a.capture(0, 0.05, q), b.capture(0, 0.05, q)
+    pa, pb = a.capture(0, 0.05, q)[0], b.capture(0, 0.05, q)[0]
     assert pa.shape != pb.shape or not np.array_equal(pa, pb)
 
 
@@ -63,6 +63,11 @@ def test_frames_at_30_hz_and_obstacles_one_period_late(runs, short):
     late = run_scenario(short.variant(duration=0.2, pipeline={'latency': 0.1}))
     first = np.flatnonzero(late.series.status != ControllerStatus.OBSTACLE_STALE)[0]
     assert first == 50
+    # obstacle sets are timed by their capture: capture to the first command that uses
+    # each is the latency (up to one 2 ms cycle more)
+    age = with_av.summary['pipeline']['capture_to_command_ms']
+    assert 1e3 / 30 <= age['p50'] <= 1e3 / 30 + 2.0 and age['p99'] <= 1e3 / 30 + 2.0
+    assert 100.0 <= late.summary['pipeline']['capture_to_command_ms']['p50'] <= 102.0
 
 
 def test_clearance_is_the_true_capsule_distance(runs, short, robot):
@@ -157,3 +162,16 @@ def test_not_back_on_the_task_is_reported_as_none(robot):
     s.e_p[-1, 0] = 0.01  # still 10 mm off at the end
     out = summarise(s, scen, robot, (np.array([0.816, 0.656, 1.337]), np.eye(3)))
     assert out['recovery']['back_time_s'] is None and not out['task']['finished']
+
+
+def test_contact_is_split_by_whether_the_arm_moves():
+    from dia10_avoidance.sim.runner import AT_REST, _contact_split
+    from dia10_avoidance.sim.series import Series
+
+    s = Series.empty(6, 8)
+    s.clearance[:] = [0.1, -0.01, -0.02, -0.01, 0.05, -0.03]
+    s.velocity[:] = 0.0
+    s.velocity[1:3, 2] = 10 * AT_REST  # moving while in contact for two steps
+    split = _contact_split(s, 0.002)
+    assert split == {'contact_moving_s': pytest.approx(0.004),
+                     'contact_at_rest_s': pytest.approx(0.004)}

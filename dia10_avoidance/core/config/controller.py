@@ -67,8 +67,15 @@ class SafetyConfig:
         5, 'joint state older than this many control cycles gives a zero command',
         low=1, high=1000)
     obstacle_timeout: float = param(
-        0.15, 'obstacle data older than this (or none yet) is stale', low=0.0,
-        low_open=True, high=10.0, unit='s')
+        0.15, "obstacle data whose capture (header.stamp, the depth image's) is older than "
+        'this, or none yet, is stale', low=0.0, low_open=True, high=10.0, unit='s')
+    stamp_future_tolerance: float = param(
+        0.02, "an obstacle cloud stamped more than this ahead of the node's clock is "
+        'rejected (clocks out of step)', low=0.0, high=1.0, unit='s')
+    max_stamp_age: float = param(
+        2.0, "an obstacle cloud stamped more than this before the node's clock is rejected "
+        '(a wrong clock, or a bag replayed without use_sim_time); between obstacle_timeout '
+        'and this it is taken and stale', low=0.0, low_open=True, high=3600.0, unit='s')
     stale_obstacle_action: str = param(
         'slow', 'with stale obstacle data: slow to reduced_tool_speed, or stop',
         choices=('slow', 'stop'))
@@ -136,6 +143,10 @@ class TopicsConfig:
                          'robot.controlled_joints order)')
     joint_states: str = param('joint_states', 'sensor_msgs/JointState in')
     obstacles: str = param('obstacles/points', 'sensor_msgs/PointCloud2 in (base frame)')
+    monitor: str = param(
+        'obstacles/monitor', 'sensor_msgs/PointCloud2 in (base frame): the speed and '
+        "separation monitor's and the tracker's input out to cloud_filter.monitor_range "
+        '(empty: they use the obstacles topic)')
     goal: str = param('goal_pose', 'geometry_msgs/PoseStamped in (base frame): a new goal')
 
 
@@ -180,10 +191,11 @@ class ControllerSsmConfig(SsmConfig):
     enabled: bool = param(False, 'scale the command down as the separation approaches S_p '
                           'and stop below it (S1-S8); needs the obstacle tracker')
     evade_in_stop: bool = param(
-        True, 'in a protective stop the task stops and every point near an obstacle backs '
-        'away from it (evade_range, evade_speed), never moving toward an obstacle faster '
-        'than evade_toward_speed; false: the whole command ramps to rest (ISO/TS 15066 as '
-        'written, a person reaching into the stopped arm then touches it)')
+        False, 'beyond ISO/TS 15066 (status EVADING): below S_p the task stops and every '
+        'point near an obstacle backs away from it (evade_range, evade_speed), no control '
+        'sphere moving toward an obstacle point or its predicted position faster than '
+        'evade_toward_speed; false (the standard): PROTECTIVE_STOP, the whole command to '
+        'rest within stop_time')
     evade_range: float = param(
         1.0, 'in an evasive stop every monitored point closer than this to an obstacle moves '
         'away from it (eq. 19 profile over this range)', low=0.05, high=5.0, unit='m')
@@ -191,8 +203,9 @@ class ControllerSsmConfig(SsmConfig):
         0.8, 'in an evasive stop, the speed of a point at the obstacle (eq. 19 v_max)',
         low=0.0, high=2.0, unit='m/s')
     evade_toward_speed: float = param(
-        0.02, 'in an evasive stop no monitored robot point moves toward its nearest obstacle '
-        'point faster than this', low=0.0, high=0.5, unit='m/s')
+        0.02, 'while evading no control sphere and not the tool moves toward its nearest '
+        'obstacle point, or where its track takes it over stop_time, faster than this',
+        low=0.0, high=0.5, unit='m/s')
     min_points: int = param(
         5, 'obstacles (point groups, controller.obstacles) of fewer points are sensor noise '
         "for the monitor (a depth camera's flying pixels); the fields still see them",

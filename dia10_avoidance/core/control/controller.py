@@ -14,7 +14,8 @@ each stage a module with a typed result:
    18-21).
 5. Speed and separation monitoring (safety/separation_stage.py, ``ssm.enabled``): a scale s
    of the reference and the tool speed limits (S1-S7); s = 0 is a protective stop: the arm
-   ramps to rest, or evades with ``ssm.evade_in_stop``.
+   comes to rest within ``ssm.stop_time`` (PROTECTIVE_STOP), or, with ``ssm.evade_in_stop``,
+   moves away and never toward anyone (EVADING).
 6. Reference (references.py) at the reference time tau: p_d, p_d_dot, R_d, omega_d.
 7. Escape (safety/escape_stage.py, ``escape.enabled``): f_r turned away from a fast
    obstacle's path (E1-E8).
@@ -53,10 +54,9 @@ from dia10_avoidance.core.control.joint_weights import JointWeights
 from dia10_avoidance.core.control.laws import ControlLaws, default_laws
 from dia10_avoidance.core.control.link_repulsion import LinkField
 from dia10_avoidance.core.control.motion_limits import CommandLimiter
-from dia10_avoidance.core.control.obstacle_fields import NO_FIELDS, ObstacleFields
+from dia10_avoidance.core.control.obstacle_fields import NO_FIELDS
 from dia10_avoidance.core.control.obstacles import ObstacleSet
-from dia10_avoidance.core.control.output import ControlOutput, nan3, status_of
-from dia10_avoidance.core.control.pose_control import orientation_error
+from dia10_avoidance.core.control.output import ControlOutput, status_of
 from dia10_avoidance.core.control.pseudo_inverse import Damping
 from dia10_avoidance.core.control.references import PathLimits, PoseSample, ReferenceGenerator
 from dia10_avoidance.core.control.status import StatusFlags
@@ -66,7 +66,7 @@ from dia10_avoidance.core.model.control_points import ControlFrame, ControlPoint
 from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix
 from dia10_avoidance.core.safety.escape_stage import EscapeStage
 from dia10_avoidance.core.safety.separation_stage import SeparationStage
-from dia10_avoidance.core.safety.ssm import SsmOutput
+from dia10_avoidance.core.safety.stop_stage import StopStage
 from dia10_avoidance.core.safety.tracking import ObstacleTracker
 
 __all__ = ['ControlOutput', 'ReactiveController']
@@ -77,8 +77,10 @@ class ReactiveController:
 
     def __init__(self, robot: RobotModel, cfg: ControllerConfig, sphere_spacing: float = 0.1,
                  q_template: np.ndarray | None = None,
-                 laws: ControlLaws | None = None) -> None:
+                 laws: ControlLaws | None = None, monitor_input: bool = False) -> None:
         self.robot = robot
+        # the monitor and the tracker take their own, longer-range input (observe_monitor)
+        self.monitor_input = bool(monitor_input)
         self.cfg = cfg
         self.n = robot.n
         self.period = 1.0 / cfg.rate_hz
@@ -129,7 +131,8 @@ class ReactiveController:
         self.separation = (SeparationStage(cfg, self.points.radii, self.weights)
                            if cfg.ssm.enabled else None)
         self.escape = EscapeStage(cfg.escape) if cfg.escape.enabled else None
-        self._stop_rotation: np.ndarray | None = None  # held during an evasive stop
+        self.stop = (StopStage(cfg, self.separation, self.limiter, self.limits, self.period)
+                     if self.separation is not None else None)
         self._t_prev: float | None = None
         self._tau = 0.0
         self._restart = True  # restart the reference from the measured pose
@@ -147,14 +150,34 @@ class ReactiveController:
     # obstacle sets ----------------------------------------------------------------------------
     def observe(self, points: np.ndarray, t: float,
                 pause: Callable[[], None] | None = None) -> ObstacleSet:
-        """The obstacle set of one cloud (k x 3 points, base frame, m) that arrived at ``t``
-        (s, the clock of :meth:`step`): grouped and indexed (obstacles.py) and, when escape
-        or SSM is on, with the tracked velocities (``motion``). Call it from one thread, once
-        per cloud, in time order (a stamp that goes back restarts the tracker). ``pause`` is
-        called between the pieces of the work (the node lets its control loop run there)."""
+        """The obstacle set of one cloud (k x 3 points, base frame, m) captured at ``t``
+        (s, the clock of :meth:`step`: the camera's stamp, not the arrival): grouped and
+        indexed (obstacles.py) and, without ``monitor_input``, when escape or SSM is on, with
+        the monitor's index and the tracked velocities (``motion``). Call it from one
+        thread, once per cloud, in time order (a stamp that goes back restarts the tracker;
+        the same stamp again keeps its motion). ``pause`` is called between the pieces of
+        the work (the node lets its control loop run there)."""
         obs = self.cfg.obstacles
         built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause,
                                   obs.min_points)
+        if self.monitor_input:
+            return built
+        return self._monitored(built, points, t, pause)
+
+    def observe_monitor(self, points: np.ndarray, t: float,
+                        pause: Callable[[], None] | None = None) -> ObstacleSet:
+        """With ``monitor_input``: the set of one cloud of the monitor's input (out to
+        ``ssm.monitor_range``, core/perception/monitor_cloud.py) for the monitor and the
+        tracker, which then see the whole range while the fields keep theirs. Same calling
+        rules as :meth:`observe` (its own thread order, its own stamps)."""
+        obs = self.cfg.obstacles
+        built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause,
+                                  obs.min_points)
+        return self._monitored(built, points, t, pause)
+
+    def _monitored(self, built: ObstacleSet, points: np.ndarray, t: float,
+                   pause: Callable[[], None] | None) -> ObstacleSet:
+        """``built`` with the monitor's index and the tracked velocities, as they are on."""
         if self.separation is not None:
             # the monitor's own index: every point of the groups it counts (not noise), for
             # one nearest-point query per cycle over its longer range
@@ -170,6 +193,8 @@ class ReactiveController:
         if pause is not None:
             pause()
         if self.tracker.time is not None and float(t) <= self.tracker.time:
+            if float(t) == self.tracker.time:  # fused clouds can share their oldest stamp
+                return replace(built, motion=self.tracker.motion)
             self.tracker.reset()
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         self.tracker.update(pts, float(t))
@@ -215,6 +240,15 @@ class ReactiveController:
         self._paused = False
         self._halted = False
 
+    def command_failed(self) -> None:
+        """A cycle failed and the caller sent zero instead of its command: the next cycle
+        starts from rest (its acceleration limit from u = 0, not from a command the robot
+        never got) and the reference restarts from the measured pose."""
+        self.limiter.set(np.zeros(self.n))
+        if self.stop is not None:
+            self.stop.reset()
+        self._restart = True
+
     @property
     def paused(self) -> bool:
         return self._paused
@@ -235,12 +269,15 @@ class ReactiveController:
         return self.robot.with_controlled(self.q_template, theta)
 
     def step(self, theta: np.ndarray | None, obstacles: ObstacleSet | None, t: float,
-             theta_time: float | None = None) -> ControlOutput:
+             theta_time: float | None = None,
+             monitor: ObstacleSet | None = None) -> ControlOutput:
         """One control cycle at time ``t`` (s).
 
         ``theta``: the controlled joints (n,) or the full configuration (nq,), measured at
         ``theta_time`` (default ``t``); None when no joint state has arrived yet.
         ``obstacles``: the newest obstacle set (its ``time`` on the same clock) or None.
+        ``monitor``: with ``monitor_input``, the newest set of :meth:`observe_monitor` (the
+        monitor's and the tracker's; its age counts as the obstacles' does).
         """
         cfg = self.cfg
         t = float(t)
@@ -262,6 +299,8 @@ class ReactiveController:
             return ControlOutput(t, np.zeros(self.n), status_of(flags), flags, joints.reason)
         theta_c = self.robot.controlled(joints.q)
         fresh = check_obstacles(obstacles, t, cfg)
+        if self.monitor_input and self.tracker is not None and not fresh.flags:
+            fresh = check_obstacles(monitor, t, cfg, 'monitor data')
         flags |= fresh.flags
         reason, speed = fresh.reason, fresh.speed
         if self._halted or self._paused or fresh.stop:
@@ -270,38 +309,45 @@ class ReactiveController:
             if not reason:
                 reason = 'halted' if self._halted else 'paused'
             return ControlOutput(t, u, status_of(flags), flags, reason)
-        return self._track(t, dt, joints.q, theta_c, obstacles, flags, reason, speed)
+        seen = monitor if self.monitor_input else obstacles
+        return self._track(t, dt, joints.q, theta_c, obstacles, seen, flags, reason, speed)
 
     def _track(self, t: float, dt: float, q: np.ndarray, theta_c: np.ndarray,
-               obstacles: ObstacleSet | None, flags: StatusFlags, reason: str,
-               speed: float) -> ControlOutput:
-        """Stages 3-11 of a cycle that tracks (or stops for the monitor); ``speed``: the
-        stale-data speed factor, which the joint velocity box follows."""
+               obstacles: ObstacleSet | None, seen: ObstacleSet | None, flags: StatusFlags,
+               reason: str, speed: float) -> ControlOutput:
+        """Stages 3-11 of a cycle that tracks (or stops for the monitor); ``seen``: the
+        monitor's and the escape's set (``obstacles`` without a monitor input); ``speed``:
+        the stale-data speed factor, which the joint velocity box follows."""
         cfg = self.cfg
         box_speed = speed
         frame = self.laws.kinematics(self.points, q)
         # the sphere centres and the tool point, for the fields and the monitor
+        near = obstacles is not None and len(obstacles) > 0
         query = (np.vstack([frame.centres, frame.tool_position[None]])
-                 if obstacles is not None and len(obstacles) else None)
+                 if near or (seen is not None and len(seen)) else None)
         fields = (self.laws.fields(self.points, frame, obstacles, self._reach, self.link_field,
                                    self.ee_field, query)
-                  if query is not None and self._reach > 0.0 else NO_FIELDS)
+                  if near and self._reach > 0.0 else NO_FIELDS)
         if fields.avoiding:
             flags |= StatusFlags.AVOIDING
         monitor = None
         if self.separation is not None:
-            monitor = self.separation.monitor(frame, query, obstacles, t, self.limiter.u)
+            monitor = self.separation.monitor(frame, query, seen, t, self.limiter.u)
             if monitor.scale <= 0.0:
-                return self._protective_stop(t, frame, theta_c, fields, monitor, flags, reason)
-            self._stop_rotation = None
+                self._restart = True  # the task stops; back from the measured pose
+                return self.stop.step(t, frame, theta_c, fields, monitor, flags, reason,
+                                      speed, seen)
+            self.stop.reset()
             if monitor.scale < 1.0:
                 flags |= StatusFlags.SPEED_REDUCED
                 speed = min(speed, monitor.scale)  # the reference and the tool limits
+                reason = reason or (f'speed reduced: separation {monitor.separation:.3f} m, '
+                                    f'S_p {monitor.protective_distance:.3f} m')
         ref = self._advance_reference(frame, speed, dt)
         f_r = None if fields.ee is None else fields.ee.f_r
         escaped = None
         if self.escape is not None:
-            step = self.escape.step(f_r, obstacles, frame.tool_position, t)
+            step = self.escape.step(f_r, seen, frame.tool_position, t)
             f_r, escaped = step.f_r, step.result
             if step.escaping:
                 flags |= StatusFlags.ESCAPING
@@ -341,42 +387,3 @@ class ReactiveController:
                 self.escape.reset()
         self._tau += speed * dt
         return self.reference.sample(self._tau)
-
-    def _protective_stop(self, t: float, frame: ControlFrame, theta_c: np.ndarray,
-                         fields: ObstacleFields, monitor: SsmOutput, flags: StatusFlags,
-                         reason: str) -> ControlOutput:
-        """Separation at or below S_p: the task stops (the reference restarts from the
-        measured pose when the monitor resumes).
-
-        ``ssm.evade_in_stop`` false: the whole command ramps to rest within the acceleration
-        limit (the standard's protective stop). True (beyond ISO/TS 15066, which only asks
-        that the robot not move toward the person): the arm ramps toward the evasion of
-        separation_stage.py instead, scaled so that no monitored point moves toward its
-        nearest obstacle point faster than ``ssm.evade_toward_speed``.
-        """
-        cfg = self.cfg
-        flags |= StatusFlags.PROTECTIVE_STOP
-        self._restart = True
-        reason = reason or (f'protective stop: separation {monitor.separation:.3f} m '
-                            f'<= S_p {monitor.protective_distance:.3f} m')
-        u = None
-        if cfg.ssm.evade_in_stop:
-            if self._stop_rotation is None:
-                self._stop_rotation = frame.tool_rotation.copy()
-            e_o = orientation_error(self._stop_rotation, frame.tool_rotation)
-            u = self.separation.evasion(frame, theta_c, e_o)
-        if u is None:
-            self._stop_rotation = None
-            u = self.limiter.ramp_to_zero(theta_c)
-            return ControlOutput(t, u, status_of(flags), flags, reason, frame,
-                                 links=fields.links, ee=fields.ee, ssm=monitor)
-        fastest = self.separation.toward_speed(frame, u)
-        if fastest > cfg.ssm.evade_toward_speed:
-            u = u * (cfg.ssm.evade_toward_speed / fastest)
-        limited = self.limiter.apply(u, np.zeros(self.n), theta_c, 1.0)
-        if limited.at_limit:
-            flags |= StatusFlags.JOINT_LIMIT
-        return ControlOutput(t, limited.u.copy(), status_of(flags), flags,
-                             reason + ' (evading)', frame, None, nan3(), e_o, None, u, None,
-                             fields.links, fields.ee, speed_scale=0.0, limited=limited,
-                             ssm=monitor)
