@@ -51,7 +51,7 @@ def urdf_xml(robot: RobotConfig) -> str:
     """The URDF text of a robot configuration (robot_description wins over urdf_file)."""
     if robot.robot_description.strip():
         return robot.robot_description
-    return resolve(robot.urdf_file).read_text(encoding='utf-8')
+    return resolve(robot.urdf_file, robot.package_dirs).read_text(encoding='utf-8')
 
 
 def urdf_joint_limits(xml: str) -> dict[str, tuple[float, float]]:

@@ -82,9 +82,9 @@ class ControlPoints:
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()  # a work area of our own
-        # Every link a controlled joint moves: the controlled arm's, and the other arm's too
-        # (the torso joint carries it). An uncontrolled link that moves with the torso must
-        # be watched, or a self-motion or evasion could swing it into a person.
+        # Every link a controlled joint moves, on the tool's chain or not (another arm or a
+        # head carried by a controlled joint): a self-motion or evasion could swing it into
+        # a person, so it is watched.
         controlled = {int(j) for j in robot.controlled_pin_joints}
         shapes = [s for s in robot.shapes
                   if controlled & {int(j) for j in self.model.supports[s.joint]}]
@@ -97,9 +97,11 @@ class ControlPoints:
         self._mask = np.array([[1.0 if int(c) in sup else 0.0
                                 for c in robot.controlled_pin_joints] for sup in supports])
         self._mask.setflags(write=False)
-        # Spheres moved by at least two controlled joints: the arm's own links, not the torso
-        # or the parked arm, which only the first (torso) joint moves.
-        self.arm_spheres = self._mask.sum(axis=1) >= 2.0
+        # The arm's own spheres: on the chain from the base to the tool, and moved by some
+        # controlled joint (not on the axis of every joint that moves them, as a column
+        # turning in place). The tool giving way moves these; spheres off the chain (another
+        # arm, a head) are left to the null space.
+        self.arm_spheres = _tool_chain_spheres(robot, self.layout)
         self.arm_spheres.setflags(write=False)
         # Spheres grouped by link (the shape they come from), padded with -1, for the
         # link-obstacle distance eta_L,O = min over the link's spheres (eq. 16).
@@ -160,6 +162,24 @@ class ControlPoints:
         tool_h = tool.homogeneous
         return ControlFrame(q, tool_h[:3, 3], tool_h[:3, :3], jac, centres, world,
                             self._mask)
+
+
+def _tool_chain_spheres(robot: RobotModel, layout: SphereLayout) -> np.ndarray:
+    """(m,) bool: spheres on the tool's chain that a controlled joint moves, judged by their
+    point Jacobians at the middle of the joint ranges and at the neutral configuration."""
+    model = robot.model
+    chain = {int(j) for j in model.supports[int(model.frames[robot.tool_frame_id].parentJoint)]}
+    on_chain = np.array([int(j) in chain for j in layout.joints], dtype=bool)
+    moving = np.zeros(len(layout), dtype=bool)
+    middle = robot.neutral()
+    lo, hi = robot.theta_lower, robot.theta_upper
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    mid = np.where(finite, 0.5 * (lo + hi), 0.0)
+    for q in (robot.with_controlled(middle, mid), middle):
+        state = robot.compute(q)
+        speeds = np.abs(state.point_jacobians(layout.joints, layout.local)).max(axis=(1, 2))
+        moving |= speeds > 1e-9
+    return on_chain & moving
 
 
 @dataclass(frozen=True)

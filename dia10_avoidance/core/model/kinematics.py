@@ -48,7 +48,9 @@ class LinkShape:
 class RobotModel:
     """The kinematic model of the robot and the controlled chain.
 
-    Build it with :meth:`from_urdf_file` or :meth:`from_urdf_string`. It holds no state
+    Build it from a profile's robot section with :func:`~.loading.load_robot` (any URDF:
+    locked joints, meshes, package paths), or from a URDF whose joints are all revolute
+    or prismatic with :meth:`from_urdf_file` or :meth:`from_urdf_string`. It holds no state
     but a Pinocchio ``Data`` work area; :meth:`compute` returns an immutable
     :class:`KinematicState` for one configuration.
     """
@@ -60,6 +62,7 @@ class RobotModel:
         controlled_joints: Sequence[str],
         tool_frame: str = 'tool0',
         base_frame: str = 'base_link',
+        shapes: Sequence[LinkShape] | None = None,
     ) -> None:
         self.model = model
         self.data = model.createData()
@@ -67,7 +70,8 @@ class RobotModel:
         names = [model.names[j] for j in range(1, model.njoints)]
         for j in range(1, model.njoints):
             if model.joints[j].nq != 1 or model.joints[j].nv != 1:
-                raise ValueError(f'joint {model.names[j]!r} is not a 1-DoF joint')
+                raise ValueError(f'joint {model.names[j]!r} is not a 1-DoF joint (lock it: '
+                                 'core/model/loading.py)')
         self.joint_names: tuple[str, ...] = tuple(names)
         missing = [j for j in controlled_joints if j not in names]
         if missing:
@@ -83,13 +87,21 @@ class RobotModel:
             raise ValueError(f'tool frame {tool_frame!r} not in the URDF')
         if not model.existFrame(base_frame):
             raise ValueError(f'base frame {base_frame!r} not in the URDF')
+        base = model.frames[model.getFrameId(base_frame)]
+        if base.parentJoint != 0 or not base.placement.isIdentity(1e-12):
+            raise ValueError(f'base frame {base_frame!r} is not the URDF root: outputs would '
+                             'not be in it (load_robot re-expresses the model in it)')
         self.tool_frame = tool_frame
         self.base_frame = base_frame
         self.tool_frame_id = model.getFrameId(tool_frame)
         self.lower_limits = model.lowerPositionLimit.copy()
         self.upper_limits = model.upperPositionLimit.copy()
         self.velocity_limits = model.velocityLimit.copy()
-        self.shapes: tuple[LinkShape, ...] = tuple(self._shapes_from_geometry())
+        if shapes is None:
+            from dia10_avoidance.core.model.collision_shapes import link_shapes
+
+            shapes = link_shapes(model, collision)[0]
+        self.shapes: tuple[LinkShape, ...] = tuple(shapes)
 
     # construction -------------------------------------------------------------------------
     @classmethod
@@ -106,26 +118,6 @@ class RobotModel:
         model = pin.buildModelFromXML(xml)
         collision = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
         return cls(model, collision, controlled_joints, tool_frame, base_frame)
-
-    def _shapes_from_geometry(self) -> list[LinkShape]:
-        shapes = []
-        for g in self.collision.geometryObjects:
-            geom = g.geometry
-            kind = type(geom).__name__
-            if kind in ('Cylinder', 'Capsule'):
-                half = float(geom.halfLength)
-                radius = float(geom.radius)
-            elif kind == 'Sphere':
-                half = 0.0
-                radius = float(geom.radius)
-            else:
-                raise ValueError(f'collision shape {g.name!r} is a {kind}; only cylinders, '
-                                 'capsules and spheres are supported')
-            a = g.placement.act(np.array([0.0, 0.0, -half]))
-            b = g.placement.act(np.array([0.0, 0.0, half]))
-            link = self.model.frames[g.parentFrame].name
-            shapes.append(LinkShape(g.name, link, int(g.parentJoint), a, b, radius))
-        return shapes
 
     # dimensions and limits ----------------------------------------------------------------
     @property
