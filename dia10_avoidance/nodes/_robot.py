@@ -6,16 +6,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dia10_avoidance.core.config.profile import urdf_xml
 from dia10_avoidance.core.config.robot import RobotConfig
 from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.model.kinematics import RobotModel
+from dia10_avoidance.core.model.loading import load_robot
 
 
 def robot_model(robot: RobotConfig) -> RobotModel:
     """The RobotModel of the robot section: its URDF, controlled chain, tool and base frames."""
-    return RobotModel.from_urdf_string(urdf_xml(robot), robot.controlled_joints,
-                                       robot.tool_frame, robot.base_frame)
+    return load_robot(robot)
 
 
 def start_positions(robot: RobotConfig, initial: Sequence[float], section: str) -> np.ndarray:

@@ -46,11 +46,11 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from dia10_avoidance.core.config.controller import ControllerConfig
-from dia10_avoidance.core.config.profile import urdf_xml
 from dia10_avoidance.core.control.controller import ControlOutput, ReactiveController
 from dia10_avoidance.core.control.loop_timing import loop_timing
 from dia10_avoidance.core.control.obstacles import ObstacleSet
-from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix
+from dia10_avoidance.core.model.kinematics import quaternion_to_matrix
+from dia10_avoidance.core.model.loading import load_robot
 from dia10_avoidance.io.messages import JointPicker, MessageError, cloud_to_xyz, take_newest
 
 from ._controller_messages import (
@@ -82,8 +82,7 @@ class Controller(Node):
         robot_cfg, cfg = declare_config(self, ControllerConfig)
         self.cfg: ControllerConfig = cfg
         self.base_frame = robot_cfg.base_frame
-        model = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
-                                            robot_cfg.tool_frame, robot_cfg.base_frame)
+        model = load_robot(robot_cfg)
         q_template = model.neutral()
         q_template[model.joint_index(robot_cfg.joints)] = robot_cfg.start_configuration
         self.ctrl = ReactiveController(model, cfg, robot_cfg.sphere_spacing, q_template)

@@ -44,11 +44,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 
-from dia10_avoidance.core.config.profile import urdf_xml
 from dia10_avoidance.core.config.resources import resolve
 from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.config.sim import SimCameraConfig
-from dia10_avoidance.core.model.kinematics import RobotModel
+from dia10_avoidance.core.model.loading import load_robot
 from dia10_avoidance.core.perception.frame_counters import FrameCounters
 from dia10_avoidance.io.messages import JointPicker, MessageError, ns_to_stamp, take_newest
 
@@ -95,9 +94,7 @@ class SimCamera(Node):
         blas = _blas_threads.limit(1)
         robot_cfg, cfg = declare_config(self, SimCameraConfig)
         self.cfg: SimCameraConfig = cfg
-        self.model = RobotModel.from_urdf_string(
-            urdf_xml(robot_cfg), robot_cfg.controlled_joints, robot_cfg.tool_frame,
-            robot_cfg.base_frame)
+        self.model = load_robot(robot_cfg)
         self.q = self.model.neutral()
         self.q_index = self.model.joint_index(robot_cfg.joints)
         self.picker = JointPicker(robot_cfg.joints)

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from dia10_avoidance.core.config.profile import urdf_xml
 from dia10_avoidance.core.control.controller import ReactiveController
 from dia10_avoidance.core.model.joint_integrator import DriveLimits, JointIntegrator
 from dia10_avoidance.core.model.kinematics import RobotModel
+from dia10_avoidance.core.model.loading import load_robot
 from dia10_avoidance.core.perception.body_filter import BodyFilter
 from dia10_avoidance.core.perception.depth_projection import DepthProjector
 
@@ -24,8 +24,7 @@ from .scenario_cameras import CameraSpec
 def robot_model(scenario: Scenario) -> RobotModel:
     """The RobotModel every node builds from the /** robot section."""
     r = scenario.profile.robot
-    return RobotModel.from_urdf_string(urdf_xml(r), r.controlled_joints, r.tool_frame,
-                                       r.base_frame)
+    return load_robot(r)
 
 
 def start_configuration(scenario: Scenario, model: RobotModel) -> np.ndarray:

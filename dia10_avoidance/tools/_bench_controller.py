@@ -36,12 +36,12 @@ import time
 
 import numpy as np
 
-from dia10_avoidance.core.config.profile import load_profile, urdf_xml
+from dia10_avoidance.core.config.profile import load_profile
 from dia10_avoidance.core.config.resources import resolve
 from dia10_avoidance.core.control.controller import ReactiveController
 from dia10_avoidance.core.control.loop_timing import loop_timing, percentiles
 from dia10_avoidance.core.control.obstacles import ObstacleSet
-from dia10_avoidance.core.model.kinematics import RobotModel
+from dia10_avoidance.core.model.loading import load_robot
 
 from ._processes import ProcessGroup
 
@@ -110,8 +110,7 @@ def person_cloud(count: int, seed: int = 0, offset: np.ndarray | None = None) ->
 # compute time per cycle ---------------------------------------------------------------------
 def _model(profile):
     robot_cfg = profile.robot
-    robot = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
-                                        robot_cfg.tool_frame, robot_cfg.base_frame)
+    robot = load_robot(robot_cfg)
     q = robot.neutral()
     q[robot.joint_index(robot_cfg.joints)] = robot_cfg.start_configuration
     return robot, q

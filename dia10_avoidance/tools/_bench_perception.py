@@ -32,9 +32,10 @@ import time
 
 import numpy as np
 
-from dia10_avoidance.core.config.profile import load_profile, urdf_xml
+from dia10_avoidance.core.config.profile import load_profile
 from dia10_avoidance.core.config.resources import resolve
 from dia10_avoidance.core.model.kinematics import RobotModel, rpy_to_matrix
+from dia10_avoidance.core.model.loading import load_robot
 from dia10_avoidance.core.perception.body_filter import BodyFilter
 from dia10_avoidance.core.perception.depth_projection import (
     DepthProjector,
@@ -218,8 +219,7 @@ def run(args: argparse.Namespace) -> dict:
     profile = load_profile(profile_path)
     method = args.method or profile['cloud_filter'].method
     robot_cfg = profile.robot
-    robot = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
-                                        robot_cfg.tool_frame, robot_cfg.base_frame)
+    robot = load_robot(robot_cfg)
     q = robot.neutral()
     q[robot.joint_index(robot_cfg.joints)] = robot_cfg.start_configuration
     blas = _blas_threads.limit(1)  # as in the nodes

@@ -84,12 +84,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _robot(profile):
-    from dia10_avoidance.core.config.profile import urdf_xml
-    from dia10_avoidance.core.model.kinematics import RobotModel
+    from dia10_avoidance.core.model.loading import load_robot
 
     robot = profile.robot
-    model = RobotModel.from_urdf_string(urdf_xml(robot), robot.controlled_joints,
-                                        robot.tool_frame, robot.base_frame)
+    model = load_robot(robot)
     q = model.neutral()
     q[model.joint_index(robot.joints)] = robot.start_configuration
     return model, q

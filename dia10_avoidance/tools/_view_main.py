@@ -17,9 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from dia10_avoidance.core.config.profile import Profile, load_profile, urdf_xml
+from dia10_avoidance.core.config.profile import Profile, load_profile
 from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix, rpy_to_matrix
+from dia10_avoidance.core.model.loading import load_robot
 
 from . import _view_geometry as geo
 from ._view_scene import CameraView
@@ -78,8 +79,7 @@ def make_view(profile: Profile, args: argparse.Namespace, title: str,
     from ._view_scene import CellScene
 
     r = profile.robot
-    model = RobotModel.from_urdf_string(urdf_xml(r), r.controlled_joints, r.tool_frame,
-                                        r.base_frame)
+    model = load_robot(r)
     ctrl = _section(profile, 'controller')
     try:
         server = viser.ViserServer(host=args.host, port=args.port, verbose=False)

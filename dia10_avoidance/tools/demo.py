@@ -45,11 +45,11 @@ from typing import Any
 
 import yaml
 
-from dia10_avoidance.core.config.profile import load_profile, urdf_xml
+from dia10_avoidance.core.config.profile import load_profile
 from dia10_avoidance.core.config.resources import resolve
 from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.control.status import ControllerStatus
-from dia10_avoidance.core.model.kinematics import RobotModel
+from dia10_avoidance.core.model.loading import load_robot
 
 from ._demo_plots import plot
 from ._demo_record import NS, DdsRecorder, Recording
@@ -264,8 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'[dia10-demo] error: {exc}', file=sys.stderr, flush=True)
         return 2
     robot_cfg, ctrl_cfg = profile.robot, profile['controller']
-    model = RobotModel.from_urdf_string(urdf_xml(robot_cfg), robot_cfg.controlled_joints,
-                                        robot_cfg.tool_frame, robot_cfg.base_frame)
+    model = load_robot(robot_cfg)
     domain, lock = private_domain()
     say(f'profile {Path(args.profile).name} with {len(crowd.people)} person(s) from '
         f'{Path(profile["sim_camera"].scenario_file).name}; ROS_DOMAIN_ID {domain} '
