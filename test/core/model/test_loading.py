@@ -14,12 +14,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from dia10_avoidance.core.config.controller import ControllerConfig
 from dia10_avoidance.core.config.resources import resolve
 from dia10_avoidance.core.config.robot import RobotConfig
+from dia10_avoidance.core.control.controller import ReactiveController
 from dia10_avoidance.core.model.body import sphere_layout
 from dia10_avoidance.core.model.collision_shapes import mesh_arrays
 from dia10_avoidance.core.model.control_points import ControlPoints
+from dia10_avoidance.core.model.kinematics import matrix_to_quaternion
 from dia10_avoidance.core.model.loading import load_robot, resolve_meshes
+from dia10_avoidance.core.model.reach import unreachable
 from dia10_avoidance.core.model.shape_cache import cached_fit
 from dia10_avoidance.core.model.shape_fit import FitOptions, coverage, fit_capsules
 
@@ -233,3 +237,25 @@ def test_override_file_replaces_a_links_shapes(tmp_path):
     file.write_text('no_link:\n  - {a: [0, 0, 0], radius: 0.1}\n')
     with pytest.raises(ValueError, match='no_link'):
         load_robot(replace(PANDA, shape_overrides=str(file)))
+
+
+# goals ----------------------------------------------------------------------------------------
+def test_the_start_pose_is_reachable_and_a_far_point_is_not(panda):
+    q = np.array(PANDA.start_configuration)
+    position, _ = panda.tool_pose(q)
+    rotation = panda.compute(q, jacobians=False).tool_rotation
+    assert unreachable(panda, q, [position, position + np.array([0.1, 0.0, -0.1])], rotation) == []
+    far = unreachable(panda, q, [position + np.array([2.0, 0.0, 0.0])], rotation)
+    assert [i for i, *_ in far] == [0] and far[0][1] > 1.0
+
+
+def test_the_dia10_goal_is_refused_for_the_panda(panda):
+    q = np.array(PANDA.start_configuration)
+    cfg = ControllerConfig()  # goal_position: the DIA10's p0, 1.3 m up
+    with pytest.raises(ValueError, match=r'controller\.goal_position'):
+        ReactiveController(panda, cfg, 0.1, q)
+    position, _ = panda.tool_pose(q)
+    rotation = panda.compute(q, jacobians=False).tool_rotation
+    ok = replace(cfg, goal_position=tuple(position),
+                 goal_orientation=tuple(matrix_to_quaternion(rotation)))
+    assert ReactiveController(panda, ok, 0.1, q).n == 7
