@@ -64,6 +64,7 @@ from dia10_avoidance.core.control.weighted_solve import WeightedSolve
 from dia10_avoidance.core.control.yielding import YieldDrive, YieldingOffset, YieldingStage
 from dia10_avoidance.core.model.control_points import ControlFrame, ControlPoints
 from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix
+from dia10_avoidance.core.model.reach import unreachable
 from dia10_avoidance.core.safety.escape_stage import EscapeStage
 from dia10_avoidance.core.safety.separation_stage import SeparationStage
 from dia10_avoidance.core.safety.ssm import SsmOutput
@@ -100,7 +101,15 @@ class ReactiveController:
             pts = np.array(ref.waypoints, dtype=float).reshape(-1, 3)
             self.reference.set_plan([(p, goal_r) for p in pts], 0.0, ref.loop, ref.dwell)
         else:
-            self.reference.set_plan([(np.array(cfg.goal_position), goal_r)], 0.0)
+            pts = np.array([cfg.goal_position], dtype=float)
+            self.reference.set_plan([(pts[0], goal_r)], 0.0)
+        far = unreachable(robot, self.q_template, pts, goal_r)
+        if far:
+            i, e_p, e_o = far[0]
+            name = 'reference.waypoints' if ref.mode == 'waypoints' else 'goal_position'
+            raise ValueError(f'controller.{name}: {pts[i].tolist()} with goal_orientation is '
+                             f'out of reach from the start configuration (closest: {e_p:.3f} '
+                             f'm, {e_o:.3f} rad)')
         # the stages
         reach = []
         if cfg.link_avoidance:
