@@ -5,8 +5,9 @@
 
 The profile holds the robot section (the joints, their limits as comments, a start
 configuration in the middle of every controlled joint's range, at least 15 % of the range
-from either limit, the locked joints at 0), the controller's goal at the start pose,
-and camera placeholders (a Kinect 2 m in front of the tool, looking at it) for
+from either limit, every other joint locked at 0 or its nearest limit), the controller's
+goal at the start pose, and camera placeholders (a Kinect 2 m in front of the tool, looking
+at it) for
 depth_ingest and sim_camera. It prints, and writes as comments, the body as the filter and
 the controller see it: per link the capsules fitted to its meshes and boxes, the spheres
 they become, the vertices' margin inside them and their volume over the convex hull. The
@@ -114,6 +115,9 @@ def profile_document(cfg: RobotConfig, robot, goal: tuple, camera: list) -> dict
                      'start_configuration': [round(float(v), 6)
                                              for v in cfg.start_configuration],
                      'sphere_spacing': cfg.sphere_spacing}
+    if cfg.locked_joints:
+        robot_section['locked_joints'] = list(cfg.locked_joints)
+        robot_section['locked_positions'] = [round(float(v), 6) for v in cfg.locked_positions]
     rpy = [-math.pi / 2, 0.0, math.pi / 2]  # optical z along -x: looking back at the robot
 
     def cam() -> dict:
@@ -144,9 +148,15 @@ def build(args: argparse.Namespace) -> tuple[str, dict]:
     lower = np.array([full.lowerPositionLimit[full.joints[i].idx_q] for i in ids])
     upper = np.array([full.upperPositionLimit[full.joints[i].idx_q] for i in ids])
     start = start_configuration(lower, upper)
+    locked = [j for j in range(1, full.njoints) if full.names[j] not in joints]
+    locked_values = [float(np.clip(0.0, full.lowerPositionLimit[full.joints[j].idx_q],
+                                   full.upperPositionLimit[full.joints[j].idx_q]))
+                     if full.joints[j].nq == 1 else 0.0 for j in locked]
     cfg = replace(base, base_frame=root, tool_frame=args.tool, joints=joints,
                   controlled_joints=controlled, start_configuration=tuple(start),
-                  sphere_spacing=args.spacing)
+                  sphere_spacing=args.spacing,
+                  locked_joints=tuple(full.names[j] for j in locked),
+                  locked_positions=tuple(locked_values))
     robot = load_robot(cfg)
     q = robot.neutral()
     q[robot.joint_index(joints)] = start

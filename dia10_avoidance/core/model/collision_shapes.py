@@ -100,7 +100,8 @@ def link_shapes(model: pin.Model, collision: pin.GeometryModel,
         for i, (a, b, radius) in enumerate(segments):
             sources.append(ShapeSource(len(shapes), kind, g.name))
             name = g.name if len(segments) == 1 else f'{g.name}_{i}'
-            shapes.append(LinkShape(name, link, int(g.parentJoint), a, b, radius))
+            shape_kind = kind if kind in ('Cylinder', 'Sphere') else 'Capsule'
+            shapes.append(LinkShape(name, link, int(g.parentJoint), a, b, radius, shape_kind))
     for link, caps in overrides.items():
         frame = model.frames[model.getFrameId(link)]
         for i, (a, b, radius) in enumerate(caps):

@@ -39,6 +39,7 @@ class LinkShape:
     a: np.ndarray
     b: np.ndarray
     radius: float
+    kind: str = 'Capsule'  # the URDF shape: 'Cylinder', 'Sphere', or 'Capsule' (also fitted)
 
     @property
     def length(self) -> float:

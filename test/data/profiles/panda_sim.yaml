@@ -1,0 +1,85 @@
+# A simulated cell with the Franka Panda of example-robot-data (unmodified URDF: collision meshes, prismatic fingers, one a mimic joint, locked).
+# As config/sim_cell.yaml, with this robot: the URDF and its meshes are in
+# test/data/example-robot-data (BSD / Apache-2.0, see the LICENSE files there).
+#
+#   dia10-bringup test/data/profiles/panda_sim.yaml
+#   dia10-scenario test/data/scenarios/panda_reach.yaml
+
+/**:
+  ros__parameters:
+    robot:
+      urdf_file: test/data/example-robot-data/robots/panda_description/urdf/panda.urdf
+      package_dirs: [test/data]
+      base_frame: panda_link0
+      tool_frame: panda_hand_tcp
+      joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5,
+               panda_joint6, panda_joint7]
+      controlled_joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4,
+                          panda_joint5, panda_joint6, panda_joint7]
+      start_configuration: [0.0, -0.3, 0.0, -1.2, 0.0, 1.6, 0.785]
+      locked_joints: [panda_finger_joint1, panda_finger_joint2]
+      locked_positions: [0.02, 0.02]
+
+bringup:
+  ros__parameters:
+    # Order: the robot first (joint_states), perception, the controller, then the camera:
+    # scenario time starts with its first frame, when the others are (nearly) up.
+    nodes: [mock_robot, depth_ingest, cloud_filter, controller, sim_camera]
+    shutdown_timeout: 10.0
+
+mock_robot:
+  ros__parameters:
+    rate_hz: 500.0               # Hz
+    watchdog_cycles: 3
+    realtime_priority: 70        # SCHED_FIFO, below the controller (docs/realtime.md)
+
+sim_camera:
+  ros__parameters:
+    scenario_file: test/data/scenarios/panda_reach.yaml
+    resolution: 320x240          # the paper's depth stream
+    rate_hz: 30.0
+    camera_position: [2.438, -0.0, 0.858]   # 2 m in front of the tool
+    camera_rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]
+    noise: true
+    seed: 1
+
+depth_ingest:
+  ros__parameters:
+    camera_position: [2.438, -0.0, 0.858]   # as sim_camera
+    camera_rpy: [-1.5707963267948966, 0.0, 1.5707963267948966]
+    decimation: 2                # 160 x 120 points per frame: enough at 2 cm voxels
+
+cloud_filter:
+  ros__parameters:
+    method: spheres
+    # m. Above the default 0.03: the arm is ~2.3 m from the Kinect, where its depth noise is
+    # sigma = k z^2 ~ 13 mm, and with 0.03 m about one frame in three keeps a point of the
+    # arm's own surface, a phantom obstacle a few cm from a link (0.05 m: none in 30 frames).
+    padding: 0.05
+    influence_range: 0.6         # m
+    voxel_size: 0.02             # m
+    markers_rate: 1.0            # Hz, RViz body markers (default 5)
+    # occlusion shadows (docs/perception.md): off with SSM on, as in real_cell.yaml
+
+controller:
+  ros__parameters:
+    # The 500 Hz loop under SCHED_FIFO 80 (its callbacks 79) with its memory locked, where the
+    # system allows it (else the node says so and runs on); markers at 2 Hz (default 10).
+    # What each bought on two cores: docs/realtime.md.
+    realtime_priority: 80
+    marker_rate_hz: 2.0
+    rate_hz: 500.0
+    kp: 70.0
+    ko: 70.0
+    alpha: -0.01
+    goal_position: [0.438, -0.0, 0.858]     # the tool at the start configuration
+    goal_orientation: [0.939373, 0.000187, 0.342898, 6.8e-05]
+    ee_yield:                    # the live cell gives way by centimetres (core/control/yielding.py)
+      enabled: true
+      links: true                # and for the arm's links, not only the tool (Y3)
+    obstacles:                   # a point group this small is a flying pixel: the yielding
+      min_points: 5              # reference must not follow it (ssm.min_points likewise)
+    escape:                      # turn the reaction away from a fast person's path
+      enabled: true
+    reference:
+      mode: regulation
