@@ -116,11 +116,11 @@ class DepthCamera:
 # scenes -----------------------------------------------------------------------------------
 def robot_primitives(robot: RobotModel, q: np.ndarray) -> list[Primitive]:
     """The robot's URDF collision shapes at configuration ``q`` (cylinders, spheres,
-    capsules), in the base frame."""
+    capsules; meshes and boxes as their fitted capsules), in the base frame."""
     a, b, radii = robot.shape_segments(q)
     out: list[Primitive] = []
-    for g, pa, pb, r in zip(robot.collision.geometryObjects, a, b, radii, strict=True):
-        kind = type(g.geometry).__name__
+    for shape, pa, pb, r in zip(robot.shapes, a, b, radii, strict=True):
+        kind = shape.kind
         if kind == 'Sphere' or np.allclose(pa, pb):
             out.append(Sphere(tuple(pa), float(r)))
         elif kind == 'Capsule':
