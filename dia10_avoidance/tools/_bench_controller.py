@@ -3,8 +3,8 @@
 Compute time at 0 / 1k / 5k / 20k obstacle points; the loop of the real node, alone and
 with a CPU load in other processes.
 
-compute_ms.<points>: one ReactiveController.step (8 joints, the default control spheres, a
-synthetic person of that many points in range of the arm, re-indexed at 30 Hz as the node
+compute_ms.<points>: one ReactiveController.step (the profile's joints and control spheres,
+a synthetic person of that many points near the robot's tool, re-indexed at 30 Hz as the node
 does in its callback) plus publishing the command with rclpy (compute_cpu_ms: the same as
 the thread's CPU time, which other processes' load does not inflate; the collector's
 generations frozen after the controller is built, as the node does); index_ms: grouping and
@@ -41,6 +41,7 @@ from dia10_avoidance.core.config.resources import resolve
 from dia10_avoidance.core.control.controller import ReactiveController
 from dia10_avoidance.core.control.loop_timing import loop_timing, percentiles
 from dia10_avoidance.core.control.obstacles import ObstacleSet
+from dia10_avoidance.core.model.control_points import ControlPoints
 from dia10_avoidance.core.model.loading import load_robot
 
 from ._processes import ProcessGroup
@@ -72,7 +73,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='skip the compute sweep (loop timing only)')
 
 
-# a synthetic person near the arm at p0 ------------------------------------------------------
+# a synthetic person near the robot's tool ---------------------------------------------------
+P0 = np.array([0.816, 0.656, 1.337])  # the DIA10's tool at its start: the person's layout
+
+
 def _capsule_surface(a, b, radius, count, rng) -> np.ndarray:
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     axis = b - a
@@ -90,9 +94,17 @@ def _capsule_surface(a, b, radius, count, rng) -> np.ndarray:
             + r[:, None] * np.sin(phi)[:, None] * e2)
 
 
+def tool_offset(profile) -> np.ndarray:
+    """Where the synthetic person is moved to for this robot: the tool at the start
+    configuration minus the DIA10's p0 (the person keeps its place relative to the tool)."""
+    robot, q = _model(profile)
+    return robot.tool_pose(q)[0] - P0
+
+
 def person_cloud(count: int, seed: int = 0, offset: np.ndarray | None = None) -> np.ndarray:
     """``count`` points on a person standing in front of the arm, reaching toward the tool
-    (torso 0.26 m, hand 0.15 m from p0)."""
+    (torso 0.26 m, hand 0.15 m from the tool; laid out at the DIA10's p0, moved by
+    ``offset``)."""
     if count <= 0:
         return np.zeros((0, 3))
     rng = np.random.default_rng(seed)
@@ -124,6 +136,7 @@ def compute_sweep(profile, counts, cycles: int, node) -> tuple[dict, dict]:
     pub = node.create_publisher(Float64MultiArray, 'bench/commands', 1)
     msg = Float64MultiArray()  # published as the node does (nodes/controller.py _cycle)
     robot, q0 = _model(profile)
+    near_tool = robot.tool_pose(q0)[0] - P0
     cfg = profile['controller']
     period = 1.0 / cfg.rate_hz
     frame_every = max(1, round(cfg.rate_hz / 30.0))
@@ -141,7 +154,7 @@ def compute_sweep(profile, counts, cycles: int, node) -> tuple[dict, dict]:
             if k % frame_every == 0:
                 # The person sways a little so the arm keeps reacting.
                 sway = np.array([0.03 * np.sin(2 * np.pi * 0.5 * t), 0.0, 0.0])
-                cloud = person_cloud(count, seed=k, offset=sway)
+                cloud = person_cloud(count, seed=k, offset=near_tool + sway)
                 b0 = time.perf_counter()
                 obstacles = ObstacleSet.build(cloud, t, cfg.obstacles.cluster_tolerance,
                                               cfg.obstacles.max_obstacles)
@@ -179,8 +192,11 @@ def loop_run(profile_path: str, duration: float, points: int, env: dict) -> dict
         group.start('mock_robot', [sys.executable, '-m', 'dia10_avoidance.nodes.mock_robot',
                                    '--ros-args', '--params-file', profile_path], env,
                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        group.start('cloud_feed', [sys.executable, '-m', __name__, '--feed', str(points)],
-                    env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        profile = load_profile(profile_path)
+        feed = [str(points), *(f'{v:.6f}' for v in tool_offset(profile)),
+                profile.robot.base_frame]
+        group.start('cloud_feed', [sys.executable, '-m', __name__, '--feed', *feed], env,
+                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         periods, compute, lateness, statuses, handover, realtime = _node_loop(duration)
     result = loop_timing(periods, lateness, 1e3 / profile_rate(profile_path))
     out = {'period_error_ms': {k: result[f'period_error_ms_{k}'] for k in ('p50', 'p99', 'max')},
@@ -295,8 +311,11 @@ def run(args: argparse.Namespace) -> dict:
     rclpy.init(args=ros_args)
     try:
         bench_node = rclpy.create_node('bench_controller')
-        print(f'dia10-bench controller: {profile.robot.controlled_joints.__len__()} joints, '
-              f'{args.cycles} cycles per point count, loop {args.duration:g} s at '
+        robot, _ = _model(profile)
+        spheres = len(ControlPoints(robot, profile.robot.sphere_spacing))
+        print(f'dia10-bench controller: {len(profile.robot.controlled_joints)} joints, '
+              f'{spheres} control spheres, {args.cycles} cycles per point count, loop '
+              f'{args.duration:g} s at '
               f'{profile["controller"].rate_hz:g} Hz (ROS_DOMAIN_ID {domain})', flush=True)
         result = _sweep_and_loop(args, profile, profile_path, priority, bench_node, env)
         if not args.no_loaded:
@@ -309,6 +328,8 @@ def run(args: argparse.Namespace) -> dict:
         bench_node.destroy_node()
     finally:
         rclpy.try_shutdown()
+    result['robot'] = {'joints': len(profile.robot.controlled_joints),
+                       'control_spheres': spheres}
     result['settings'] = {'cycles': args.cycles, 'duration_s': args.duration,
                           'loop_points': args.loop_points, 'cpus': os.cpu_count(),
                           'realtime_priority': priority,
@@ -316,7 +337,7 @@ def run(args: argparse.Namespace) -> dict:
     return result
 
 
-def _feed(count: int) -> None:
+def _feed(count: int, offset: np.ndarray, frame: str) -> None:
     """A cloud feeder process: the synthetic person at 30 Hz on obstacles/points."""
     import rclpy
     from sensor_msgs.msg import PointCloud2
@@ -326,12 +347,12 @@ def _feed(count: int) -> None:
     rclpy.init()
     node = rclpy.create_node('bench_cloud_feed')
     pub = node.create_publisher(PointCloud2, 'obstacles/points', 1)
-    clouds = [person_cloud(count, seed=k) for k in range(8)]
+    clouds = [person_cloud(count, seed=k, offset=offset) for k in range(8)]
     state = {'k': 0}
 
     def tick():
         state['k'] += 1
-        pub.publish(xyz_to_cloud(clouds[state['k'] % len(clouds)], 'base_link',
+        pub.publish(xyz_to_cloud(clouds[state['k'] % len(clouds)], frame,
                                  node.get_clock().now().to_msg()))
 
     node.create_timer(1 / 30, tick)
@@ -340,8 +361,8 @@ def _feed(count: int) -> None:
     rclpy.try_shutdown()
 
 
-if __name__ == '__main__' and len(sys.argv) == 3 and sys.argv[1] == '--feed':
-    _feed(int(sys.argv[2]))
+if __name__ == '__main__' and len(sys.argv) == 7 and sys.argv[1] == '--feed':
+    _feed(int(sys.argv[2]), np.array([float(v) for v in sys.argv[3:6]]), sys.argv[6])
 elif __name__ == '__main__':
     raise SystemExit(f'{Path(__file__).name} is a suite of dia10-bench: '
                      'dia10-bench controller --help')
