@@ -1,9 +1,10 @@
 """perception: per-frame ingest + filter time, latency through the real nodes, memory.
 
-Realistic frames: the DIA10 at the start pose q0 of Experiment 1, a person (capsules)
-walking in from the robot's right towards the arm (from 1.8 m to 0.25 m of the forearm,
-1.05-1.3 m from the camera), the floor and a wall 1.5 m behind the robot (inside the
-Kinect's range), rendered by the ray caster from the paper's Kinect pose with the Kinect v1
+Realistic frames: the robot of the profile at its start configuration (the DIA10: q0 of
+Experiment 1), a person (capsules) walking in from the robot's right towards the arm (for
+the DIA10 from 1.8 m to 0.25 m of the forearm, 1.05-1.3 m from the camera; for another robot
+the same walk moved with its tool), the floor and a wall 1.5 m behind the robot (inside the
+Kinect's range), rendered by the ray caster from the profile's camera pose with the Kinect v1
 noise model (sim/kinect.py), as 16UC1; eight frames along the walk, cycled.
 
 1. ``frame_ms.<WxH>``: in-process time of one frame through the code of both nodes (wall
@@ -103,14 +104,28 @@ class Pipeline:
         return points, self.filter.apply(points, self.filter.geometry(q))
 
 
+# The DIA10's tool at q0 (x, y), where the walk below was laid out; other robots' walks are
+# moved with their tool.
+_P0_XY = np.array([0.816, 0.656])
+
+
+def camera_pose(profile) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The profile's camera (depth_ingest.camera_position, camera_rpy)."""
+    di = profile['depth_ingest']
+    return tuple(di.camera_position), tuple(di.camera_rpy)
+
+
 def scene_frames(robot: RobotModel, q: np.ndarray, width: int, count: int = 8,
-                 seed: int = 0) -> tuple[DepthCamera, list[bytes]]:
-    """16UC1 frames (bytes) of the person approaching the arm, with Kinect noise."""
-    cam = DepthCamera.kinect(width)
+                 seed: int = 0, camera: tuple | None = None) -> tuple[DepthCamera, list[bytes]]:
+    """16UC1 frames (bytes) of the person approaching the arm, with Kinect noise, seen by
+    ``camera`` (position, rpy; default the paper's Kinect)."""
+    cam = DepthCamera.kinect(width) if camera is None else DepthCamera.kinect(width, *camera)
     noise = KinectNoise()
     rng = np.random.default_rng(seed)
     prims = robot_primitives(robot, q) + room(floor=True, back_wall_x=-1.5)
-    start, end = np.array([0.95, -1.1]), np.array([1.2, 0.3])
+    near_tool = robot.tool_pose(q)[0][:2] - _P0_XY
+    start = np.array([0.95, -1.1]) + near_tool
+    end = np.array([1.2, 0.3]) + near_tool
     yaw = math.atan2(*(end - start)[::-1])  # facing where they walk
     frames = []
     for k in range(count):
@@ -140,7 +155,7 @@ def rss_mb(pid: int | str = 'self') -> float:
 def frame_times(profile, robot, q, method: str, frames: int) -> dict:
     out = {}
     for name, width in RESOLUTIONS.items():
-        cam, images = scene_frames(robot, q, width)
+        cam, images = scene_frames(robot, q, width, camera=camera_pose(profile))
         pipe = Pipeline(profile, robot, cam, method)
         for buf in images:  # warm-up
             pipe(buf, q)
@@ -189,7 +204,8 @@ def memory_growth(profile, robot, q, method: str, frames: int, resolution: str) 
 
     from dia10_avoidance.io.messages import cloud_to_xyz, xyz_to_cloud
 
-    cam, images = scene_frames(robot, q, RESOLUTIONS[resolution], seed=1)
+    cam, images = scene_frames(robot, q, RESOLUTIONS[resolution], seed=1,
+                               camera=camera_pose(profile))
     pipe = Pipeline(profile, robot, cam, method)
     warm = min(500, max(1, frames // 10))
     baseline = None
