@@ -23,7 +23,7 @@ from dia10_avoidance.core.config.resources import resolve
 
 from ..nodes._fastdds import PROFILE as FASTDDS_PROFILE
 from ..nodes._fastdds import PROFILE_VARIABLES, SWITCH, keep_large_buffers, large_data_env
-from ._bench_perception import RESOLUTIONS, percentiles, rss_mb, scene_frames
+from ._bench_perception import RESOLUTIONS, camera_pose, percentiles, rss_mb, scene_frames
 from ._bench_ros import BenchRos
 from ._processes import ProcessGroup
 
@@ -31,11 +31,11 @@ NODES = ('depth_ingest', 'cloud_filter')
 COUNTED = ('frames_in', 'frames_out', 'dropped')
 
 
-def _messages(robot, q, width: int):
+def _messages(robot, q, width: int, camera: tuple):
     """The CameraInfo and the Image messages of the benchmark scene."""
     from sensor_msgs.msg import CameraInfo, Image
 
-    cam, images = scene_frames(robot, q, width, seed=2)
+    cam, images = scene_frames(robot, q, width, seed=2, camera=camera)
     m = cam.model
     info = CameraInfo(width=m.width, height=m.height, distortion_model='plumb_bob')
     info.k = [m.fx, 0.0, m.cx, 0.0, m.fy, m.cy, 0.0, 0.0, 1.0]
@@ -154,7 +154,10 @@ class _Probe:
 
 def node_latency(profile_path: Path, robot, q, joint_names, args) -> dict:
     """Latency through the two node processes (see the module docstring)."""
-    info, msgs = _messages(robot, q, RESOLUTIONS[args.latency_resolution])
+    from dia10_avoidance.core.config.profile import load_profile
+
+    info, msgs = _messages(robot, q, RESOLUTIONS[args.latency_resolution],
+                           camera_pose(load_profile(profile_path)))
     positions = q[robot.joint_index(joint_names)]
     logs = Path(tempfile.mkdtemp(prefix='dia10_bench_perception_'))
     with (_fastdds_environment(args.shm_segment_mb, logs) as fastdds_file,
