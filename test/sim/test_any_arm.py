@@ -1,0 +1,30 @@
+"""Other arms in the scenario runner: the Panda (collision meshes) and the dual-arm Baxter
+(one arm controlled, the rest locked), each with a person reaching for the tool under the
+full safety chain (the scenario files' overrides): no contact, the hand close."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from dia10_avoidance.sim.runner import run_scenario
+from dia10_avoidance.sim.scenario import load_scenario
+
+SCENARIOS = Path(__file__).resolve().parents[1] / 'data' / 'scenarios'
+
+
+@pytest.mark.parametrize('arm, tool_part', [('panda', 'panda_hand'),
+                                            ('baxter', 'l_gripper')])
+def test_a_person_reaching_for_the_tool_is_not_touched(arm, tool_part, tmp_path,
+                                                       monkeypatch):
+    monkeypatch.setenv('DIA10_SHAPE_CACHE', str(tmp_path))
+    scenario = load_scenario(SCENARIOS / f'{arm}_reach.yaml')
+    scenario = scenario.variant(duration=2.6)
+    result = run_scenario(scenario).summary
+    assert not result['collisions']['any']
+    closest = result['min_clearance']
+    assert 0.0 < closest['distance_m'] < 0.12  # the hand came close: the test is not idle
+    assert closest['robot_part'].startswith(tool_part)
+    assert closest['person_part'] == 'operator/lower_arm_right'
+    assert result['status_fraction'].get('PROTECTIVE_STOP', 0.0) > 0.0
