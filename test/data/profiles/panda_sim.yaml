@@ -77,9 +77,13 @@ controller:
     ee_yield:                    # the live cell gives way by centimetres (core/control/yielding.py)
       enabled: true
       links: true                # and for the arm's links, not only the tool (Y3)
+      max_offset: 0.4            # m and m/s: the values dia10-eval's full variant runs with
+      link_speed: 0.7
     obstacles:                   # a point group this small is a flying pixel: the yielding
       min_points: 5              # reference must not follow it (ssm.min_points likewise)
     escape:                      # turn the reaction away from a fast person's path
+      enabled: true
+    ssm:                         # and speed and separation monitoring: the full safety chain
       enabled: true
     reference:
       mode: regulation

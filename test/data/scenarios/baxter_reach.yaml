@@ -1,5 +1,5 @@
 # A person steps up to the baxter's tool and reaches for it, then steps back
-# (docs/robots.md). The profile: test/data/profiles/baxter_sim.yaml.
+# (docs/robots.md). The profile (the full safety chain): test/data/profiles/baxter_sim.yaml.
 name: baxter_reach
 description: A person in front of the tool reaches for it.
 duration: 6.0
@@ -7,9 +7,6 @@ seed: 3
 profile: ../profiles/baxter_sim.yaml
 task: {mode: regulation}
 avoidance: true
-overrides:                       # the full safety chain (dia10-eval variant full)
-  controller: {escape: {enabled: true}, ssm: {enabled: true}, obstacles: {min_points: 5},
-               ee_yield: {enabled: true, links: true, max_offset: 0.4, link_speed: 0.7}}
 people:
   - name: operator
     face: [1.02, 0.438]
