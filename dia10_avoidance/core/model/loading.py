@@ -26,6 +26,7 @@ import pinocchio as pin
 
 from dia10_avoidance.core.config.resources import resolve
 from dia10_avoidance.core.config.robot import RobotConfig
+from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.model.collision_shapes import link_shapes, read_overrides
 from dia10_avoidance.core.model.kinematics import RobotModel
 from dia10_avoidance.core.model.shape_fit import FitOptions
@@ -132,22 +133,47 @@ def fit_options(robot: RobotConfig) -> FitOptions:
 def load_robot(robot: RobotConfig) -> RobotModel:
     """The :class:`RobotModel` of a robot section (steps 1-4 of the module docstring).
 
-    Raises FileNotFoundError (URDF or mesh not found) or ValueError (joints, frames,
-    shapes), each naming the parameter or the file at fault.
+    Raises ConfigError (a ValueError) naming the parameter at fault: robot.urdf_file (not
+    found), robot.package_dirs (a mesh not found), robot.joints / robot.locked_joints,
+    robot.base_frame, robot.tool_frame, robot.shape_overrides.
     """
-    xml, path = urdf_source(robot)
+    def fail(name: str, value, exc: Exception) -> ConfigError:
+        return ConfigError(name, value, str(exc), 'robot')
+
+    try:
+        xml, path = urdf_source(robot)
+    except FileNotFoundError as exc:
+        raise fail('urdf_file', robot.urdf_file, exc) from None
     near = path.parent if path is not None else None
-    xml = resolve_meshes(xml, robot.package_dirs, near)
+    try:
+        xml = resolve_meshes(xml, robot.package_dirs, near)
+    except FileNotFoundError as exc:
+        raise fail('package_dirs', list(robot.package_dirs), exc) from None
     model = pin.buildModelFromXML(xml)
     collision = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
-    locked, q_locked = locked_configuration(model, robot, mimic_relations(xml))
+    try:
+        locked, q_locked = locked_configuration(model, robot, mimic_relations(xml))
+    except ValueError as exc:
+        raise fail('locked_joints' if 'locked' in str(exc) else 'joints',
+                   list(robot.locked_joints) if 'locked' in str(exc) else list(robot.joints),
+                   exc) from None
     if locked:
         model, collision = pin.buildReducedModel(model, collision, locked, q_locked)
-    rebase(model, collision, robot.base_frame)
+    try:
+        rebase(model, collision, robot.base_frame)
+    except ValueError as exc:
+        raise fail('base_frame', robot.base_frame, exc) from None
     overrides = None
-    if robot.shape_overrides:
-        file = resolve(robot.shape_overrides, robot.package_dirs, near)
-        overrides = read_overrides(file)
-    shapes, _ = link_shapes(model, collision, fit_options(robot), overrides)
-    return RobotModel(model, collision, robot.controlled_joints, robot.tool_frame,
-                      robot.base_frame, shapes=shapes)
+    try:
+        if robot.shape_overrides:
+            overrides = read_overrides(resolve(robot.shape_overrides, robot.package_dirs,
+                                               near))
+        shapes, _ = link_shapes(model, collision, fit_options(robot), overrides)
+    except (FileNotFoundError, ValueError) as exc:
+        raise fail('shape_overrides', robot.shape_overrides, exc) from None
+    try:
+        return RobotModel(model, collision, robot.controlled_joints, robot.tool_frame,
+                          robot.base_frame, shapes=shapes)
+    except ValueError as exc:
+        name = 'tool_frame' if 'tool frame' in str(exc) else 'controlled_joints'
+        raise fail(name, getattr(robot, name), exc) from None

@@ -17,6 +17,7 @@ import pytest
 from dia10_avoidance.core.config.controller import ControllerConfig
 from dia10_avoidance.core.config.resources import resolve
 from dia10_avoidance.core.config.robot import RobotConfig
+from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.control.controller import ReactiveController
 from dia10_avoidance.core.model.body import sphere_layout
 from dia10_avoidance.core.model.collision_shapes import mesh_arrays
@@ -259,3 +260,15 @@ def test_the_dia10_goal_is_refused_for_the_panda(panda):
     ok = replace(cfg, goal_position=tuple(position),
                  goal_orientation=tuple(matrix_to_quaternion(rotation)))
     assert ReactiveController(panda, ok, 0.1, q).n == 7
+
+
+def test_load_errors_name_the_parameter(tmp_path, monkeypatch):
+    monkeypatch.delenv('ROS_PACKAGE_PATH', raising=False)
+    moved = tmp_path / 'panda.urdf'  # the URDF alone: its meshes are not beside it
+    moved.write_text(PANDA_URDF.read_text())
+    with pytest.raises(ConfigError, match=r"'robot\.package_dirs'.*link0\.stl"):
+        load_robot(replace(PANDA, urdf_file=str(moved), package_dirs=()))
+    with pytest.raises(ConfigError, match=r"'robot\.urdf_file'"):
+        load_robot(replace(PANDA, urdf_file='package://nothing/x.urdf'))
+    with pytest.raises(ConfigError, match=r"'robot\.tool_frame'"):
+        load_robot(replace(PANDA, tool_frame='no_tool'))
