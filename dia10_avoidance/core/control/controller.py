@@ -45,6 +45,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from dia10_avoidance.core.config.controller import ControllerConfig
+from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.control.cartesian_law import cartesian_law
 from dia10_avoidance.core.control.controller_setup import motion_limits, warm_up
 from dia10_avoidance.core.control.ee_repulsion import EeField
@@ -107,9 +108,9 @@ class ReactiveController:
         if far:
             i, e_p, e_o = far[0]
             name = 'reference.waypoints' if ref.mode == 'waypoints' else 'goal_position'
-            raise ValueError(f'controller.{name}: {pts[i].tolist()} with goal_orientation is '
-                             f'out of reach from the start configuration (closest: {e_p:.3f} '
-                             f'm, {e_o:.3f} rad)')
+            raise ConfigError(name, pts[i].tolist(), 'a pose the arm reaches from the start '
+                              f'configuration with goal_orientation (closest: {e_p:.3f} m, '
+                              f'{e_o:.3f} rad)', 'controller')
         # the stages
         reach = []
         if cfg.link_avoidance:
