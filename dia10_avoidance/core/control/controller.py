@@ -46,6 +46,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from dia10_avoidance.core.config.controller import ControllerConfig
+from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.control.cartesian_law import cartesian_law
 from dia10_avoidance.core.control.controller_setup import motion_limits, warm_up
 from dia10_avoidance.core.control.ee_repulsion import EeField
@@ -64,6 +65,7 @@ from dia10_avoidance.core.control.weighted_solve import WeightedSolve
 from dia10_avoidance.core.control.yielding import YieldDrive, YieldingOffset, YieldingStage
 from dia10_avoidance.core.model.control_points import ControlFrame, ControlPoints
 from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix
+from dia10_avoidance.core.model.reach import unreachable
 from dia10_avoidance.core.safety.escape_stage import EscapeStage
 from dia10_avoidance.core.safety.separation_stage import SeparationStage
 from dia10_avoidance.core.safety.stop_stage import StopStage
@@ -102,7 +104,15 @@ class ReactiveController:
             pts = np.array(ref.waypoints, dtype=float).reshape(-1, 3)
             self.reference.set_plan([(p, goal_r) for p in pts], 0.0, ref.loop, ref.dwell)
         else:
-            self.reference.set_plan([(np.array(cfg.goal_position), goal_r)], 0.0)
+            pts = np.array([cfg.goal_position], dtype=float)
+            self.reference.set_plan([(pts[0], goal_r)], 0.0)
+        far = unreachable(robot, self.q_template, pts, goal_r)
+        if far:
+            i, e_p, e_o = far[0]
+            name = 'reference.waypoints' if ref.mode == 'waypoints' else 'goal_position'
+            raise ConfigError(name, pts[i].tolist(), 'a pose the arm reaches from the start '
+                              f'configuration with goal_orientation (closest: {e_p:.3f} m, '
+                              f'{e_o:.3f} rad)', 'controller')
         # the stages
         reach = []
         if cfg.link_avoidance:
