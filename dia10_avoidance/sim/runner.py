@@ -289,14 +289,17 @@ class ScenarioRunner:
                 self.q[model.ctrl_q] = drive.step(t + dt, dt)
                 if stopping:
                     after = capsules(shapes, model.compute(self.q, jacobians=False))
-                    stop.note(approach_speed(before, after, self.people.capsules(t), dt))
+                    stop.note(approach_speed(before, after, self.people.capsules(t), dt),
+                              out.ssm.stopped_for)
             frames.finish()
         _fill_skipped(series, evaluated)
         wall = time.perf_counter() - wall0
         summary = summarise(series, sc, model, self._final_target())
         summary['pipeline'] = self._pipeline_summary()
         summary['pipeline']['capture_to_command_ms'] = _percentiles(ages)
-        summary['protective_stop'] = {**stop.summary(dt), **_contact_split(series, dt)}
+        summary['protective_stop'] = {
+            **stop.summary(dt, sc.section('controller').ssm.stop_time),
+            **_contact_split(series, dt)}
         summary['performance'] = {
             'wall_s': wall, 'real_time_factor': sc.duration / wall if wall > 0 else math.inf,
             'perception_s': frames.perception_s, 'waited_for_perception_s': frames.waited_s,
@@ -335,17 +338,20 @@ class ScenarioRunner:
 
 class _StopWatch:
     """During PROTECTIVE_STOP: the largest speed at which any robot part approaches any
-    person, from the true geometry (clearance.approach_speed), per cycle."""
+    person, from the true geometry (clearance.approach_speed), per cycle; over the whole
+    stop and once its stopping time has passed (the braking done)."""
 
     def __init__(self) -> None:
-        self.speeds: list[float] = []
+        self.speeds: list[tuple[float, float]] = []  # (speed, s since the stop began)
 
-    def note(self, speed: float) -> None:
-        self.speeds.append(speed)
+    def note(self, speed: float, stopped_for: float) -> None:
+        self.speeds.append((speed, stopped_for))
 
-    def summary(self, dt: float) -> dict[str, Any]:
+    def summary(self, dt: float, stop_time: float) -> dict[str, Any]:
         return {'duration_s': len(self.speeds) * dt,
-                'max_approach_speed_m_s': max(self.speeds, default=0.0)}
+                'max_approach_speed_m_s': max((v for v, _ in self.speeds), default=0.0),
+                'max_approach_speed_after_stop_time_m_s': max(
+                    (v for v, since in self.speeds if since > stop_time + 1e-9), default=0.0)}
 
 
 AT_REST = 1e-3  # rad/s: an arm with every joint slower than this is at rest

@@ -175,3 +175,15 @@ def test_contact_is_split_by_whether_the_arm_moves():
     split = _contact_split(s, 0.002)
     assert split == {'contact_moving_s': pytest.approx(0.004),
                      'contact_at_rest_s': pytest.approx(0.004)}
+
+
+def test_the_stop_figures_tell_braking_from_after_it():
+    from dia10_avoidance.sim.runner import _StopWatch
+
+    watch = _StopWatch()
+    for k, speed in enumerate([0.09, 0.05, 0.0, 0.004, 0.0]):
+        watch.note(speed, 0.1 * k)  # braking for 0.3 s, then at rest
+    out = watch.summary(0.1, 0.3)
+    assert out['duration_s'] == pytest.approx(0.5)
+    assert out['max_approach_speed_m_s'] == 0.09
+    assert out['max_approach_speed_after_stop_time_m_s'] == 0.004
