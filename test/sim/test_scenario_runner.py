@@ -181,7 +181,7 @@ def test_the_stop_figures_tell_braking_from_after_it():
     from dia10_avoidance.sim.runner import _StopWatch
 
     watch = _StopWatch()
-    for k, speed in enumerate([0.09, 0.05, 0.0, 0.004, 0.0]):
+    for k, speed in enumerate([0.09, 0.05, 0.0, 0.0, 0.004]):
         watch.note(speed, 0.1 * k)  # braking for 0.3 s, then at rest
     out = watch.summary(0.1, 0.3)
     assert out['duration_s'] == pytest.approx(0.5)
