@@ -120,6 +120,12 @@ class ReferenceConfig:
     replan_error: float = param(
         0.01, 'a new goal starts from the measured tool pose, not from the reference, when '
         'the tracking error is larger than this', low=0.0, high=1.0, unit='m')
+    return_speed: float = param(
+        0.4, 'peak tool speed of the return to the task after a stop (the larger of this and '
+        'speed; the monitor still scales it)', low=0.0, low_open=True, high=2.0, unit='m/s')
+    return_acceleration: float = param(
+        1.0, 'peak tool acceleration of the return to the task after a stop (the larger of '
+        'this and acceleration)', low=0.0, low_open=True, high=20.0, unit='m/s^2')
 
     def validate(self) -> None:
         if len(self.waypoints) % 3:
@@ -161,6 +167,49 @@ class YieldConfig:
     link_speed: float = param(0.35, 'V of (Y3): speed at which a threatened link backs away '
                               '(eq. 19 profile over link_eta_lim)', low=0.0, low_open=True,
                               high=2.0, unit='m/s')
+    proportional: bool = param(False, 'scale the push by the threat (core/control/reaction.py, '
+                               'T1-T3): none for a still person beyond threat_far')
+    threat_near: float = param(0.15, 'd_near of (T1): the whole reaction at this gap or less',
+                               low=0.0, high=1.0, unit='m')
+    threat_far: float = param(0.25, 'd_far of (T1): no reaction to a still obstacle this far',
+                              low=0.0, low_open=True, high=2.0, unit='m')
+    dead_speed: float = param(0.05, 'v_dead of (T2): closing speeds up to this count as still',
+                              low=0.0, high=2.0, unit='m/s')
+    full_speed: float = param(0.15, 'v_full of (T2): the whole reaction at this closing speed',
+                              low=0.0, low_open=True, high=5.0, unit='m/s')
+
+    def validate(self) -> None:
+        if self.threat_near >= self.threat_far:
+            raise ConfigError('threat_near', self.threat_near,
+                              f'less than threat_far ({self.threat_far} m)')
+        if self.dead_speed >= self.full_speed:
+            raise ConfigError('dead_speed', self.dead_speed,
+                              f'less than full_speed ({self.full_speed} m/s)')
+
+
+@dataclass(frozen=True)
+class PostureConfig:
+    """The null-space posture objective (core/control/posture.py, P1-P4). Off reproduces the
+    paper (nothing brings the redundant joints back after an evasion)."""
+
+    enabled: bool = param(False, 'pull the arm in the null space toward a preferred '
+                          'configuration and away from the joint limits, faded out while an '
+                          "obstacle is within the fields' range")
+    configuration: tuple[float, ...] = param(
+        (), 'the preferred configuration q0, one value per controlled joint (empty: the '
+        'first measured one)', low=-10.0, high=10.0, unit='rad')
+    weights: tuple[float, ...] = param(
+        (), 'w_i of (P1), one per controlled joint (empty: all 1; 0 leaves a joint free)',
+        low=0.0, high=10.0)
+    gain: float = param(0.5, 'k_q of (P1): rate toward q0', low=0.0, high=20.0, unit='1/s')
+    limit_gain: float = param(2.0, 'k_l of (P2): push off a limit per rad inside limit_margin',
+                              low=0.0, high=50.0, unit='1/s')
+    limit_margin: float = param(0.3, 'm_0 of (P2): the margin to a limit below which it acts',
+                                low=0.0, high=2.0, unit='rad')
+    max_speed: float = param(0.3, 'v_P of (P3): largest joint speed of the posture motion',
+                             low=0.0, low_open=True, high=5.0, unit='rad/s')
+    fade_time: float = param(0.5, 'T_f of (P4): time to fade out near an obstacle and back in',
+                             low=0.0, high=10.0, unit='s')
 
 
 @dataclass(frozen=True)
@@ -251,6 +300,7 @@ class ControllerConfig:
     reference: ReferenceConfig = section(ReferenceConfig, 'the desired pose')  # noqa: RUF009
     topics: TopicsConfig = section(TopicsConfig, 'topic names')  # noqa: RUF009
     ee_yield: YieldConfig = section(YieldConfig, 'yielding reference')  # noqa: RUF009
+    posture: PostureConfig = section(PostureConfig, 'null-space posture')  # noqa: RUF009
     tracking: TrackerConfig = section(TrackerConfig, 'obstacle velocities')  # noqa: RUF009
     escape: ControllerEscapeConfig = section(  # noqa: RUF009
         ControllerEscapeConfig, 'escape from fast obstacles')

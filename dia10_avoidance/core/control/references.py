@@ -143,6 +143,20 @@ def plan_segment(start: PoseSample, position: np.ndarray, rotation: np.ndarray, 
         position.copy(), rotation.copy())
 
 
+def return_limits(limits: PathLimits, speed: float, acceleration: float) -> PathLimits:
+    """The limits of the return to the task after a stop: the larger of the plan's and the
+    return's speed and acceleration (m/s, m/s^2), the plan's angular limits. A rest-to-rest
+    quintic over a distance L then lasts
+
+        T_r = max(15/8 L / v_r, sqrt(10 / sqrt(3) L / a_r)),                      (R1)
+
+    e.g. 1.4 s for L = 0.3 m with v_r = 0.4 m/s, a_r = 1 m/s^2: the return is bounded by the
+    displacement the stop left, not by the task's (slower) path speed."""
+    return PathLimits(max(limits.speed, speed), max(limits.acceleration, acceleration),
+                      limits.angular_speed, limits.angular_acceleration,
+                      limits.min_duration)
+
+
 class ReferenceGenerator:
     """A plan of target poses and the segment being followed; advanced by :meth:`sample`."""
 
@@ -197,7 +211,9 @@ class ReferenceGenerator:
 
     def restart(self, position: np.ndarray, rotation: np.ndarray, tau: float) -> None:
         """Start from a measured pose at rest toward the current target and the rest of the
-        plan (at start-up, and after the arm was stopped)."""
+        plan (at start-up, and after the arm was stopped). The plan is the task's: a
+        regulation goal stays the goal, and a way-point plan resumes at the target it was
+        approaching, with its dwell and loop (task_return.py paces this first segment)."""
         here = PoseSample.at_rest(position, rotation)
         self._last, self._last_tau = here, tau
         self._rest = here
@@ -205,6 +221,18 @@ class ReferenceGenerator:
             self._targets = [(here.position.copy(), here.rotation.copy())]
             self._index = 0
         self._start_segment(here, tau)
+
+    def repace(self, limits: PathLimits, tau: float) -> None:
+        """Re-plan the segment being followed, from the reference state at ``tau``
+        (continuous position, velocity, acceleration) to the same target, with ``limits``
+        (the return to the task speeding up or slowing down). Nothing without a segment."""
+        if self._segment is None:
+            return
+        state = self._state(tau)
+        if self._segment is None:  # it ended at tau
+            return
+        p, r = self._targets[self._index]
+        self._segment = plan_segment(state, p, r, tau, limits)
 
     def _start_segment(self, start: PoseSample, tau: float) -> None:
         p, r = self._targets[self._index]

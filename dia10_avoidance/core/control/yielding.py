@@ -194,11 +194,15 @@ class YieldingStage:
         self.offset.reset()
 
     def step(self, f_r: np.ndarray | None, links: LinkRepulsion | None, frame: ControlFrame,
-             theta: np.ndarray, dt: float) -> YieldStep:
+             theta: np.ndarray, dt: float, threat: float = 1.0) -> YieldStep:
+        """Advance (Y1) with the push f_r (+ v_L of Y3) scaled by ``threat`` (tau of
+        reaction.py, T3; 1: the whole push)."""
         push = f_r
-        if self.drive is not None and links is not None and links.active:
+        if threat > 0.0 and self.drive is not None and links is not None and links.active:
             v_l = self.links_velocity(frame, theta, links)
             push = v_l if f_r is None else f_r + v_l
+        if push is not None and threat < 1.0:
+            push = threat * np.asarray(push, dtype=float)
         offset, rate = self.offset.step(push, dt)
         return YieldStep(offset, rate)
 
