@@ -57,9 +57,17 @@ from dia10_avoidance.core.control.obstacle_fields import NO_FIELDS, ObstacleFiel
 from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.control.output import ControlOutput, nan3, status_of
 from dia10_avoidance.core.control.pose_control import orientation_error
+from dia10_avoidance.core.control.posture import posture_objective
 from dia10_avoidance.core.control.pseudo_inverse import Damping
-from dia10_avoidance.core.control.references import PathLimits, PoseSample, ReferenceGenerator
+from dia10_avoidance.core.control.reaction import ThreatLaw, threat_scale
+from dia10_avoidance.core.control.references import (
+    PathLimits,
+    PoseSample,
+    ReferenceGenerator,
+    return_limits,
+)
 from dia10_avoidance.core.control.status import StatusFlags
+from dia10_avoidance.core.control.task_return import TaskReturn
 from dia10_avoidance.core.control.weighted_solve import WeightedSolve
 from dia10_avoidance.core.control.yielding import YieldDrive, YieldingOffset, YieldingStage
 from dia10_avoidance.core.model.control_points import ControlFrame, ControlPoints
@@ -95,6 +103,9 @@ class ReactiveController:
         ref = cfg.reference
         self.reference = ReferenceGenerator(PathLimits(
             ref.speed, ref.acceleration, ref.angular_speed, ref.angular_acceleration))
+        # the return to the task after a stop (task_return.py, references.py R1)
+        self.task_return = TaskReturn(self.reference.limits, return_limits(
+            self.reference.limits, ref.return_speed, ref.return_acceleration))
         goal_r = quaternion_to_matrix(cfg.goal_orientation)
         if ref.mode == 'waypoints':
             pts = np.array(ref.waypoints, dtype=float).reshape(-1, 3)
@@ -116,9 +127,13 @@ class ReactiveController:
                                    cfg.alpha, self.limits, self.period, self.laws.solve)
         self.limiter = CommandLimiter(self.limits, self.period, self.laws.limit)
         self.yielding = None
+        self.threat: ThreatLaw | None = None  # reaction.py (T1-T3)
         if cfg.ee_yield.enabled:
             drive = (YieldDrive(cfg.ee_yield.link_speed, cfg.link_eta_lim, cfg.ee_b,
                                 cfg.singularity.damping) if cfg.ee_yield.links else None)
+            y = cfg.ee_yield
+            self.threat = (ThreatLaw(y.threat_near, y.threat_far, y.dead_speed, y.full_speed)
+                           if y.proportional else None)
             self.yielding = YieldingStage(
                 YieldingOffset(cfg.ee_yield.return_rate, cfg.ee_yield.max_offset),
                 self.points.arm_spheres, self.weights, drive, self.laws.link_yield)
@@ -129,6 +144,7 @@ class ReactiveController:
         self.separation = (SeparationStage(cfg, self.points.radii, self.weights)
                            if cfg.ssm.enabled else None)
         self.escape = EscapeStage(cfg.escape) if cfg.escape.enabled else None
+        self.posture = posture_objective(cfg.posture, robot, self.n)
         self._stop_rotation: np.ndarray | None = None  # held during an evasive stop
         self._t_prev: float | None = None
         self._tau = 0.0
@@ -297,7 +313,7 @@ class ReactiveController:
             if monitor.scale < 1.0:
                 flags |= StatusFlags.SPEED_REDUCED
                 speed = min(speed, monitor.scale)  # the reference and the tool limits
-        ref = self._advance_reference(frame, speed, dt)
+        ref = self._advance_reference(frame, speed, dt, not fields.avoiding and speed >= 1.0)
         f_r = None if fields.ee is None else fields.ee.f_r
         escaped = None
         if self.escape is not None:
@@ -306,7 +322,8 @@ class ReactiveController:
             if step.escaping:
                 flags |= StatusFlags.ESCAPING
         offset = (None if self.yielding is None
-                  else self.yielding.step(f_r, fields.links, frame, theta_c, dt))
+                  else self.yielding.step(f_r, fields.links, frame, theta_c, dt,
+                                          threat_scale(self.threat, fields, frame, obstacles)))
         law = cartesian_law(ref, frame, f_r, offset, speed, cfg)
         self._tracking_error = math.sqrt(float(np.dot(law.position_error,
                                                       law.position_error)))  # ||e_p||
@@ -319,7 +336,11 @@ class ReactiveController:
         joint = self.solve(frame.jacobian, theta_c, law.v_c, sigma, self.limiter.null,
                            box_speed)
         flags |= joint.flags
-        limited = self.limiter.apply(joint.u_task, joint.u_null, theta_c, box_speed,
+        u_null = joint.u_null
+        if self.posture is not None:  # posture.py (P1-P4), in the same null space
+            u_null = u_null + self.posture.step(theta_c, joint.solution.pinv.project,
+                                                fields.avoiding, dt)
+        limited = self.limiter.apply(joint.u_task, u_null, theta_c, box_speed,
                                      joint.solution.projected)
         if limited.at_limit:
             flags |= StatusFlags.JOINT_LIMIT
@@ -330,15 +351,21 @@ class ReactiveController:
                              pinv.damping, speed, limited,
                              None if offset is None else offset.offset, monitor, escaped)
 
-    def _advance_reference(self, frame: ControlFrame, speed: float, dt: float) -> PoseSample:
-        """The reference at tau + s dt (restarted from the measured pose after any stop)."""
+    def _advance_reference(self, frame: ControlFrame, speed: float, dt: float,
+                           clear: bool) -> PoseSample:
+        """The reference at tau + s dt (restarted from the measured pose after any stop;
+        the return to the task paced by task_return.py, ``clear``: nobody near)."""
         if self._restart:
+            started = self.reference.started
             self.reference.restart(frame.tool_position, frame.tool_rotation, self._tau)
+            if started:  # after a stop: back to the task's own plan
+                self.task_return.restarted(self.reference)
             self._restart = False
             if self.yielding is not None:
                 self.yielding.reset()
             if self.escape is not None:
                 self.escape.reset()
+        self.task_return.step(self.reference, self._tau, clear, dt)
         self._tau += speed * dt
         return self.reference.sample(self._tau)
 
