@@ -47,6 +47,7 @@ from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matr
 from dia10_avoidance.core.perception.cloud_fusion import CloudFusion
 from dia10_avoidance.core.perception.depth_projection import depth_image
 from dia10_avoidance.core.perception.occlusion import filter_with_shadows
+from dia10_avoidance.core.perception.seen_volume import Frustum
 
 from .clearance import capsule_distances
 from .core_objects import (
@@ -61,6 +62,8 @@ from .depth_render import Capsule, robot_primitives
 from .metrics import summarise
 from .scenario import Scenario
 from .series import Series, json_clean
+from .task_metrics import on_task_fraction, task_figures
+from .visibility import approach_visibility, capsule_visibility
 
 _EPS = 1e-9
 CLOSE = 0.35  # m: below this clearance it is evaluated at every control step
@@ -130,8 +133,10 @@ class _FramesInFlight:
 class ScenarioRunner:
     """Steps one scenario in simulated time (see the module docstring)."""
 
-    def __init__(self, scenario: Scenario, model: RobotModel | None = None) -> None:
+    def __init__(self, scenario: Scenario, model: RobotModel | None = None,
+                 perceive: bool = True) -> None:
         self.scenario = scenario
+        self.perceive = perceive  # False: no camera frames (the task without people)
         self.model = model or robot_model(scenario)
         self.q = start_configuration(scenario, self.model)
         self.ctrl = build_controller(scenario, self.model)
@@ -160,6 +165,11 @@ class ScenarioRunner:
         self._static_depth = [r.render(self.static) for r in self.renderers]
         self.period = 1.0 / scenario.section('controller').rate_hz
         self.logs = {c.name: CameraLog() for c in self.cameras}
+        self.frusta = [Frustum(c.model, c.extrinsics, c.noise.min_range, c.noise.max_range)
+                       for c in self.cameras]
+        # per frame: (capture time, camera index, each person capsule's visibility share,
+        # each person capsule's true clearance to the robot)
+        self.visibility: list[tuple[float, int, np.ndarray, np.ndarray]] = []
 
     # perception ---------------------------------------------------------------------------
     def capture(self, index: int, t_c: float, q: np.ndarray) -> np.ndarray:
@@ -176,6 +186,7 @@ class ScenarioRunner:
         # The room never moves: its depth is rendered once and merged (np.fmin ignores NaN,
         # so this equals rendering everything together).
         depth = np.fmin(self.renderers[index].render(scene), self._static_depth[index])
+        self._record_visibility(index, t_c, q, depth, caps)
         raw = cam.noise.to_16uc1(depth, self.rngs[index])
         image = depth_image(raw.tobytes(), '16UC1', raw.shape[1], raw.shape[0],
                             2 * raw.shape[1])
@@ -196,6 +207,16 @@ class ScenarioRunner:
         log.points_raw += int(points.shape[0])
         log.points_out += int(out.shape[0])
         return out
+
+    def _record_visibility(self, index: int, t_c: float, q: np.ndarray, depth: np.ndarray,
+                           caps: Any) -> None:
+        """The true visibility of each person capsule in this frame (sim/visibility.py)."""
+        if not len(caps.radii):
+            return
+        state = self.perception_model.compute(q, jacobians=False)
+        gap = capsule_distances(capsules(self.perception_model.shapes, state), caps).min(axis=0)
+        self.visibility.append((t_c, index,
+                                capsule_visibility(self.frusta[index], depth, caps), gap))
 
     def _perceive(self, index: int, t_c: float, q: np.ndarray,
                   arrival: float) -> tuple[np.ndarray, float]:
@@ -221,7 +242,8 @@ class ScenarioRunner:
         steps = math.floor(sc.duration / dt + _EPS) + 1
         series = Series.empty(steps, model.n)
         frames = _FramesInFlight(sorted((float(t_c), i) for i, c in enumerate(self.cameras)
-                                        for t_c in c.frame_times(sc.duration)))
+                                        for t_c in c.frame_times(sc.duration))
+                                 if self.perceive else [])
         obstacles: ObstacleSet | None = None
         shapes = model.shapes
         evaluated = np.zeros(steps, dtype=bool)
@@ -240,6 +262,8 @@ class ScenarioRunner:
                 arrived, newest = frames.arrived(t)
                 if arrived:
                     obstacles = newest
+                elif not self.perceive:  # nothing to see: an empty, fresh obstacle set
+                    obstacles = ObstacleSet.empty(t)
                 # 3. control with the joint state of this instant
                 theta = drive.theta.copy()
                 out = ctrl.step(theta, obstacles, t, t)
@@ -260,6 +284,10 @@ class ScenarioRunner:
         _fill_skipped(series, evaluated)
         wall = time.perf_counter() - wall0
         summary = summarise(series, sc, model, self._final_target())
+        summary.update(task_figures(series, sc, model))
+        summary['on_task_fraction'] = on_task_fraction(series, sc)
+        summary['visibility'] = approach_visibility(
+            self.visibility, summary['min_clearance'], self.people.labels, self.cameras)
         summary['pipeline'] = self._pipeline_summary()
         summary['performance'] = {
             'wall_s': wall, 'real_time_factor': sc.duration / wall if wall > 0 else math.inf,
@@ -300,6 +328,12 @@ class ScenarioRunner:
 def run_scenario(scenario: Scenario) -> RunResult:
     """Run one scenario in simulated time."""
     return ScenarioRunner(scenario).run()
+
+
+def run_nominal(scenario: Scenario) -> RunResult:
+    """The same task without people and cameras (nothing to see): the baseline of the
+    productivity ratio (sim/task_metrics.py)."""
+    return ScenarioRunner(scenario.variant(people=[]), perceive=False).run()
 
 
 def _sensed_gap(out: Any) -> float:

@@ -1,11 +1,17 @@
-"""The two safety claims dia10-eval checks over its table, PASS / FAIL / SKIPPED.
+"""The claims dia10-eval checks over its table, PASS / FAIL / SKIPPED.
 
   (a) full: no collision in any scenario;
-  (b) paper_escape: >= 0.15 m clearance in every scenario whose approach speed is at most
-      0.5 m/s, and the task error back under 5 mm within 2 s of the person leaving.
+  (b) paper_escape, every scenario whose approach speed is at most 0.5 m/s and whose
+      approaching body part (the person part of the least clearance) a camera saw for at
+      least 0.3 s before the closest approach: clearance >= 0.15 m, or the fixed-part bound
+      less 5 mm where that is smaller (a part no camera sees is for claim (a) alone);
+  (c) full: the task finishes in every scenario, and the tool is back within 5 mm of the
+      task's own goal or path within 3 s of the last person leaving;
+  (d) every run: at the end no controlled joint within 0.1 rad of a limit, and JOINT_LIMIT
+      in under 5 % of the cycles after the people left.
 
-A failure says why: the contact and its parts, or the clearance, what the controller sensed
-then and whether a fixed part of the robot (which no controller moves) bounds it.
+A failure says why: the contact and its parts, the clearance and what the controller sensed
+then, the task error, the joint and its margin.
 """
 
 from __future__ import annotations
@@ -15,12 +21,23 @@ from typing import Any
 
 CLAIM_CLEARANCE = 0.15  # m, claim (b)
 CLAIM_SLOW = 0.5  # m/s, claim (b): scenarios with an approach speed up to this
-CLAIM_RECOVERY = 2.0  # s, claim (b): back under the settle threshold within this
+CLAIM_SEEN = 0.3  # s, claim (b): the approaching part seen at least this long
+BOUND_SLACK = 0.005  # m, claim (b): the fixed-part bound less this where it is smaller
+CLAIM_RETURN = 3.0  # s, claim (c): back on the task within this of the leave
+CLAIM_MARGIN = 0.1  # rad, claim (d): the least joint-limit margin at the end
+CLAIM_LIMIT_SHARE = 0.05  # claim (d): JOINT_LIMIT share of the cycles after the leave
+
+
+def _claim(text: str, rows: list[Mapping[str, Any]], failures: list[dict[str, str]],
+           **extra: Any) -> dict[str, Any]:
+    return {'claim': text, 'result': 'SKIPPED' if not rows else ('FAIL' if failures
+                                                                 else 'PASS'),
+            'scenarios': [r['scenario'] for r in rows], 'failures': failures, **extra}
 
 
 def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
-    """Claims (a) and (b) over the table rows: PASS, FAIL or SKIPPED (the
-    variant was not run), with the scenarios that fail and why."""
+    """Claims (a)-(d) over the table rows: PASS, FAIL or SKIPPED (the variant was not run),
+    with the scenarios that fail and why."""
     rows = list(rows)
     full = [r for r in rows if r['variant'] == 'full']
     fails_a = [{'scenario': r['scenario'],
@@ -29,50 +46,78 @@ def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
                        f"{r['first_contact_s']:.2f} s, {r['robot_part']} / "
                        f"{r['person_part']}, overlap {r['deepest_overlap_m']:.3f} m"}
                for r in full if r['collision']]
-    a = {'claim': 'full layer: no collision in any scenario',
-         'result': 'SKIPPED' if not full else ('FAIL' if fails_a else 'PASS'),
-         'scenarios': [r['scenario'] for r in full], 'failures': fails_a,
-         # not the claim, a diagnostic: contacts with the arm at rest (a protective stop)
-         # are what ISO/TS 15066 speed and separation monitoring allows
-         'contact_while_moving': [r['scenario'] for r in full
-                                  if (r.get('contact_moving_s') or 0.0) > 0.0]}
+    # not the claim, a diagnostic: contacts with the arm at rest (a protective stop)
+    a = _claim('full layer: no collision in any scenario', full, fails_a,
+               contact_while_moving=[r['scenario'] for r in full
+                                     if (r.get('contact_moving_s') or 0.0) > 0.0])
+    return {'a': a, 'b': _claim_b(rows), 'c': _claim_c(full), 'd': _claim_d(rows)}
+
+
+def _claim_b(rows: list[Mapping[str, Any]]) -> dict[str, Any]:
     slow = [r for r in rows if r['variant'] == 'paper_escape'
             and r['approach_speed_m_s'] <= CLAIM_SLOW + 1e-9]
-    fails_b = []
-    for r in slow:
-        why = []
-        clear = r['min_clearance_m']
-        if clear is not None and clear < CLAIM_CLEARANCE:
+    seen = [r for r in slow if (r.get('seen_s') or 0.0) >= CLAIM_SEEN - 1e-9]
+    unseen = [f"{r['scenario']} ({r.get('seen_part')} seen {r.get('seen_s') or 0.0:.2f} s)"
+              for r in slow if r not in seen]
+    fails = []
+    for r in seen:
+        clear, need = r['min_clearance_m'], CLAIM_CLEARANCE
+        bound = r.get('fixed_bound')
+        if bound is not None and bound['distance_m'] - BOUND_SLACK < need:
+            need = bound['distance_m'] - BOUND_SLACK
+        if clear is not None and clear < need - 1e-9:
             sensed = r.get('sensed_at_min_m')
-            seen = ('nothing sensed within range' if sensed is None
+            what = ('nothing sensed within range' if sensed is None
                     else f'the controller sensed {sensed:.3f} m')
-            why.append(f"clearance {clear:.3f} m < {CLAIM_CLEARANCE} m at "
-                       f"{r['min_clearance_time_s']:.2f} s ({r['robot_part']} / "
-                       f"{r['person_part']}; {seen})")
-            bound = r.get('fixed_bound')
-            if bound is not None and bound['distance_m'] < CLAIM_CLEARANCE:
-                why.append(f"no controller can: {bound['person_part']} passes "
-                           f"{bound['distance_m']:.3f} m from {bound['robot_part']}, which "
-                           f"no joint moves, at {bound['time_s']:.2f} s")
+            fails.append({'scenario': r['scenario'],
+                          'why': f"clearance {clear:.3f} m < {need:.3f} m at "
+                                 f"{r['min_clearance_time_s']:.2f} s ({r['robot_part']} / "
+                                 f"{r['person_part']}; {what})"})
+    return _claim(f'paper_escape: >= {CLAIM_CLEARANCE} m clearance (or the fixed-part bound '
+                  f'less {1e3 * BOUND_SLACK:.0f} mm) with approach speed <= {CLAIM_SLOW} m/s '
+                  f'and the approaching part seen >= {CLAIM_SEEN} s', seen, fails,
+                  not_seen=unseen)
+
+
+def _claim_c(full: list[Mapping[str, Any]]) -> dict[str, Any]:
+    fails = []
+    for r in full:
+        why = []
+        if r['finish_time_s'] is None:
+            why.append('the task did not finish')
         if r['leave_time_s'] is not None:
-            rec = r['time_to_recover_s']
-            if rec is None:
-                why.append('position error never back under 5 mm after the person left')
-            elif rec > CLAIM_RECOVERY:
-                why.append(f'back under 5 mm {rec:.2f} s after the person left '
-                           f'(> {CLAIM_RECOVERY} s)')
+            back = r['time_to_recover_s']
+            if back is None or back > CLAIM_RETURN:
+                err = r.get('error_3s_after_leave_m')
+                why.append('not back within 5 mm of the task '
+                           + ('by the end' if back is None else f'until {back:.2f} s')
+                           + ' after the people left'
+                           + ('' if err is None else f' ({1e3 * err:.1f} mm at 3 s)'))
         if why:
-            fails_b.append({'scenario': r['scenario'], 'why': '; '.join(why)})
-    b = {'claim': f'paper_escape: >= {CLAIM_CLEARANCE} m clearance with approach speed <= '
-                  f'{CLAIM_SLOW} m/s, error < 5 mm within {CLAIM_RECOVERY} s of leaving',
-         'result': 'SKIPPED' if not slow else ('FAIL' if fails_b else 'PASS'),
-         'scenarios': [r['scenario'] for r in slow], 'failures': fails_b}
-    return {'a': a, 'b': b}
+            fails.append({'scenario': r['scenario'], 'why': '; '.join(why)})
+    return _claim(f'full: the task finishes, within 5 mm of it {CLAIM_RETURN:g} s after the '
+                  'people left', full, fails)
+
+
+def _claim_d(rows: list[Mapping[str, Any]]) -> dict[str, Any]:
+    fails = []
+    for r in rows:
+        why = []
+        margin = r.get('final_limit_margin_rad')
+        if margin is not None and margin < CLAIM_MARGIN:
+            why.append(f"{r.get('final_limit_joint')} ends {margin:.3f} rad from its limit")
+        share = r.get('joint_limit_fraction_after_leave')
+        if share is not None and share >= CLAIM_LIMIT_SHARE:
+            why.append(f'JOINT_LIMIT in {100 * share:.1f} % of the cycles after the leave')
+        if why:
+            fails.append({'scenario': f"{r['scenario']} {r['variant']}", 'why': '; '.join(why)})
+    return _claim(f'every run: no joint within {CLAIM_MARGIN} rad of a limit at the end, '
+                  f'JOINT_LIMIT < {100 * CLAIM_LIMIT_SHARE:.0f} % after the leave', rows, fails)
 
 
 def format_claims(claims: Mapping[str, Any]) -> str:
     lines = []
-    for key in ('a', 'b'):
+    for key in ('a', 'b', 'c', 'd'):
         c = claims[key]
         lines.append(f"claim ({key}) {c['result']}: {c['claim']}")
         lines.extend(f"    {f['scenario']}: {f['why']}" for f in c['failures'])
@@ -80,4 +125,7 @@ def format_claims(claims: Mapping[str, Any]) -> str:
             moving = c['contact_while_moving']
             lines.append('    (not the claim) contact while the arm moved in: '
                          + (', '.join(moving) if moving else 'none'))
+        if key == 'b' and c.get('not_seen'):
+            lines.append('    not applicable (approaching part not seen long enough): '
+                         + ', '.join(c['not_seen']))
     return '\n'.join(lines)

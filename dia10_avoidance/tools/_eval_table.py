@@ -6,7 +6,8 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 COLUMNS = ('scenario', 'variant', 'v (m/s)', 'contact', 'min clear (m)', 'sensed (m)',
-           'closest', 'recover (s)', 'e +2s (mm)', 'finish (s)')
+           'closest', 'seen (s)', 'recover (s)', 'e +2s (mm)', 'e +3s (mm)', 'finish (s)',
+           'prod', 'calm (mm)', 'far (mm)', '|q-q0|', 'margin', 'JL %')
 
 
 def number(value: float | None, fmt: str) -> str:
@@ -28,13 +29,23 @@ def table_rows(rows: Iterable[Mapping[str, Any]]) -> list[list[str]]:
         recover = ('-' if r['leave_time_s'] is None else
                    'never' if r['time_to_recover_s'] is None else
                    f"{r['time_to_recover_s']:.2f}")
-        err = r['error_after_leave_m']
+        jl = r.get('joint_limit_fraction_after_leave')
         out.append([r['scenario'], r['variant'], f"{r['approach_speed_m_s']:.1f}", contact,
                     number(r['min_clearance_m'], '+.3f'),
-                    number(r.get('sensed_at_min_m'), '+.3f'), closest, recover,
-                    number(None if err is None else 1e3 * err, '.1f'),
-                    number(r['finish_time_s'], '.2f')])
+                    number(r.get('sensed_at_min_m'), '+.3f'), closest,
+                    number(r.get('seen_s'), '.2f'), recover,
+                    _mm(r['error_after_leave_m']), _mm(r.get('error_3s_after_leave_m')),
+                    number(r['finish_time_s'], '.2f'), number(r.get('productivity'), '.2f'),
+                    _mm(r.get('travel_calm_m')), _mm(r.get('max_error_far_m')),
+                    number(r.get('posture_distance_rad'), '.2f'),
+                    number(r.get('limit_margin_after_leave_rad'), '.2f'),
+                    number(None if jl is None else 100.0 * jl, '.1f')])
     return out
+
+
+def _mm(value: float | None) -> str:
+    """Metres as millimetres with one decimal, '-' for None."""
+    return number(None if value is None else 1e3 * value, '.1f')
 
 
 def _short(part: str) -> str:
@@ -56,6 +67,8 @@ def row_from_summary(summary: Mapping[str, Any], variant: str, scenario: str,
                      speed: float) -> dict[str, Any]:
     """The table row of one run from its result (sim/runner.py summarise)."""
     mc, col, rec = summary['min_clearance'], summary['collisions'], summary['recovery']
+    ret, reaction = summary['task_return'], summary['reaction']
+    posture = summary['posture']
     return {
         'scenario': scenario, 'name': summary['scenario'], 'variant': variant,
         'approach_speed_m_s': speed,
@@ -64,8 +77,23 @@ def row_from_summary(summary: Mapping[str, Any], variant: str, scenario: str,
         'min_clearance_m': mc['distance_m'], 'min_clearance_time_s': mc['time_s'],
         'robot_part': mc['robot_part'], 'person_part': mc['person_part'],
         'sensed_at_min_m': mc.get('sensed_m'),
-        'leave_time_s': rec['leave_time_s'], 'time_to_recover_s': rec['time_to_recover_s'],
-        'contact_moving_s': None, 'error_after_leave_m': None,
+        # recovery and the error after leaving against the task's own goal or path
+        # (sim/task_metrics.py); the reference-based figure kept as *_reference_*
+        'leave_time_s': ret['leave_time_s'], 'time_to_recover_s': ret['time_to_task_s'],
+        'time_to_recover_reference_s': rec['time_to_recover_s'],
+        'error_after_leave_m': ret['error_2s_m'], 'error_3s_after_leave_m': ret['error_3s_m'],
+        'final_task_error_m': ret['final_error_m'],
+        'travel_calm_m': reaction['travel_calm_m'],
+        'max_error_far_m': reaction['max_error_far_m'],
+        'posture_distance_rad': posture.get('final_distance_rad'),
+        'final_limit_margin_rad': posture.get('final_limit_margin_rad'),
+        'final_limit_joint': posture.get('final_limit_joint'),
+        'limit_margin_after_leave_rad': posture.get('limit_margin_after_leave_rad'),
+        'joint_limit_fraction_after_leave': posture.get('joint_limit_fraction_after_leave'),
+        'seen_s': summary['visibility']['seen_s'],
+        'seen_part': summary['visibility']['part'],
+        'on_task_fraction': summary.get('on_task_fraction'), 'productivity': None,
+        'contact_moving_s': None,
         'max_position_error_m': summary['position_error']['max'],
         'finish_time_s': summary['task']['finish_time_s'],
         'status_fraction': summary['status_fraction'],

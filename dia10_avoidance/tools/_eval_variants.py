@@ -17,6 +17,9 @@ from dia10_avoidance.core.config.sections import SECTIONS
 from ..sim.scenario import Scenario
 
 VARIANT_NAMES = ('none', 'paper', 'paper_escape', 'full')
+# Keeping the task (beyond the paper): the null-space posture objective (posture.py) and the
+# reaction in proportion to the threat (reaction.py), in the variants that yield.
+TASK_KEEPING: dict[str, Any] = {'posture.enabled': True, 'ee_yield.proportional': True}
 # What each variant sets: (avoidance on, controller overrides). The keys are the contract
 # with the controller's safety wiring (core/config/controller.py).
 VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {
@@ -26,9 +29,9 @@ VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {
                      'ee_yield.enabled': False, 'ee_yield.links': False}),
     'paper_escape': (True, {'escape.enabled': True, 'ssm.enabled': False,
                             'ee_yield.enabled': True, 'ee_yield.links': True,
-                            'obstacles.min_points': 5}),
+                            'obstacles.min_points': 5, **TASK_KEEPING}),
     'full': (True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True,
-                    'ee_yield.links': True, 'obstacles.min_points': 5}),
+                    'ee_yield.links': True, 'obstacles.min_points': 5, **TASK_KEEPING}),
 }
 # What each variant sets in the cloud_filter section (core/config/perception.py): occlusion
 # shadows (core/perception/occlusion.py, docs/perception.md) for paper_escape, in the scenarios

@@ -54,12 +54,13 @@ from dia10_avoidance.core.config.schema import ConfigError
 
 from ..nodes import _blas_threads  # noqa: F401  (one BLAS thread: before numpy loads)
 from ..sim.scenario import Scenario, load_scenario
+from ..sim.task_metrics import productivity
 from ._eval_claims import check_claims, format_claims
 from ._eval_table import format_table, number, row_from_summary
 from ._eval_variants import TUNING, VARIANT_NAMES, apply_variant, approach_speed, variant_overrides
 
 SUITE = 'package://dia10_avoidance/scenarios/suite'
-AFTER_LEAVE = 2.0  # s, the "error 2 s after leaving" column
+NOMINAL = 'nominal'  # the job that runs a scenario's task without people
 MOVING = 0.01  # rad/s: a contact counts as 'while moving' when a joint is faster than this
 SERIES_STEP = 10  # every 10th control step (20 ms) of the series is kept for the figures
 
@@ -142,9 +143,12 @@ def run_one(source: str, variant: str, duration: float | None = None,
     thinned series for the figures. A process-pool task: arguments and result pickle."""
     import numpy as np
 
-    from ..sim.runner import run_scenario
+    from ..sim.runner import run_nominal, run_scenario
 
     base = load_scenario(source)
+    if variant == NOMINAL:  # the task without people: the productivity's baseline
+        result = run_nominal(apply_variant(base, 'paper', duration, tuning))
+        return {'row': None, 'summary': result.summary, 'series': None}
     scenario = apply_variant(base, variant, duration, tuning)
     result = run_scenario(scenario)
     s = result.series
@@ -154,10 +158,6 @@ def run_one(source: str, variant: str, duration: float | None = None,
     moving = np.nanmax(np.abs(s.velocity), axis=1) > MOVING
     dt = float(np.median(np.diff(s.t))) if len(s.t) > 1 else 0.0
     row['contact_moving_s'] = float(np.count_nonzero(hit & moving) * dt)
-    leave = row['leave_time_s']
-    if leave is not None and leave + AFTER_LEAVE <= float(s.t[-1]) + 1e-9:
-        k = int(np.searchsorted(s.t, leave + AFTER_LEAVE - 1e-9))
-        row['error_after_leave_m'] = float(ep[k]) if math.isfinite(ep[k]) else None
     thin = slice(None, None, SERIES_STEP)
     series = {'t': s.t[thin].tolist(),
               'clearance': np.where(np.isfinite(s.clearance[thin]), s.clearance[thin],
@@ -201,6 +201,10 @@ def run_all(jobs: Sequence[tuple[str, str]], workers: int, duration: float | Non
         if done is not None:
             done(i, result)
         row = result['row']
+        if row is None:
+            log(f'[{n}/{len(jobs)}] {Path(jobs[i][0]).stem} without people: finish '
+                f"{number(result['summary']['task']['finish_time_s'], '.2f')} s")
+            return
         log(f'[{n}/{len(jobs)}] {Path(jobs[i][0]).stem} {jobs[i][1]}: min clearance '
             f"{number(row['min_clearance_m'], '+.3f')} m, contact "
             f"{row['contact_time_s']:.2f} s")
@@ -235,8 +239,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'dia10-eval: {exc}', file=sys.stderr)
         return 2
     jobs = [(str(f), v) for f in scenarios for v in variants]
-    log(f'dia10-eval: {len(scenarios)} scenarios x {len(variants)} variants = {len(jobs)} '
-        f'runs, {args.jobs} at a time')
+    jobs += [(str(f), NOMINAL) for f in scenarios]
+    log(f'dia10-eval: {len(scenarios)} scenarios x {len(variants)} variants = '
+        f'{len(jobs) - len(scenarios)} runs (and each task without people), '
+        f'{args.jobs} at a time')
     out = args.output
     (out / 'runs').mkdir(parents=True, exist_ok=True)
 
@@ -252,7 +258,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (RuntimeError, OSError) as exc:
         print(f'dia10-eval: a run failed: {exc}', file=sys.stderr)
         return 1
-    rows = [r['row'] for r in results]
+    nominal = {Path(src).stem: r['summary'] for (src, var), r in zip(jobs, results, strict=True)
+               if var == NOMINAL}
+    rows = [r['row'] for r in results if r['row'] is not None]
+    for row, r in zip(rows, [r for r in results if r['row'] is not None], strict=True):
+        row['productivity'] = productivity(r['summary'], nominal[row['scenario']])['ratio']
     # once per scenario (its people and fixed parts are the same under every variant)
     bounds = {Path(f).stem: fixed_part_bound(s) for f, s in scenarios.items()}
     for row in rows:
@@ -276,7 +286,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             _eval_plots.plot_summary(rows, variants, out / 'eval_summary.png'),
             _eval_plots.plot_clearance(
                 {(Path(src).stem, var): r['series'] for (src, var), r
-                 in zip(jobs, results, strict=True)}, variants,
+                 in zip(jobs, results, strict=True) if var != NOMINAL}, variants,
                 out / 'eval_clearance.png'))]
     (out / 'eval.json').write_text(json.dumps(report, indent=2, allow_nan=False) + '\n',
                                    encoding='utf-8')

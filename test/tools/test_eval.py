@@ -110,10 +110,11 @@ def test_suite_reaches_close_no_faster_than_the_walking_speed(path):
 
 def test_variant_overrides_are_gated_by_the_controller_keys():
     everything = {'escape.enabled', 'ssm.enabled', 'ee_yield.enabled', 'ee_yield.links',
-                  'obstacles.min_points'}
+                  'obstacles.min_points', 'posture.enabled', 'ee_yield.proportional'}
     assert va.variant_overrides('full', everything, {}) == (
         True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True,
-               'ee_yield.links': True, 'obstacles.min_points': 5})
+               'ee_yield.links': True, 'obstacles.min_points': 5, 'posture.enabled': True,
+               'ee_yield.proportional': True})
     assert va.variant_overrides('none', everything, {})[0] is False
     # a layer the controller does not have is off already; a variant that needs it fails
     assert va.variant_overrides('paper', {'ee_yield.enabled'}, {}) == (
@@ -168,51 +169,67 @@ def test_occlusion_shadows_for_paper_escape_with_one_camera():
 # claims -------------------------------------------------------------------------------------
 
 def _row(scenario, variant, speed=0.3, clearance=0.2, collision=False, leave=5.0,
-         recover=1.0):
+         recover=1.0, seen=1.0, finish=10.0, margin=0.5, limit_share=0.0):
     return {'scenario': scenario, 'variant': variant, 'approach_speed_m_s': speed,
             'collision': collision, 'contact_time_s': 0.4 if collision else 0.0,
             'first_contact_s': 3.0 if collision else None,
             'deepest_overlap_m': 0.02 if collision else 0.0, 'min_clearance_m': clearance,
             'min_clearance_time_s': 3.1, 'robot_part': 'arm_left_link_7_t_0',
             'person_part': 'p/lower_arm_right', 'sensed_at_min_m': 0.3, 'leave_time_s': leave,
-            'time_to_recover_s': recover}
+            'time_to_recover_s': recover, 'seen_s': seen, 'seen_part': 'p/lower_arm_right',
+            'finish_time_s': finish, 'error_3s_after_leave_m': 0.0,
+            'final_limit_margin_rad': margin, 'final_limit_joint': 'arm_left_joint_6_b',
+            'joint_limit_fraction_after_leave': limit_share}
 
 
 def test_claims_pass():
-    rows = [_row('a', 'full', 1.6, 0.01), _row('b', 'full', 0.3, 0.3),
+    rows = [_row('a', 'full', 1.6, 0.01), _row('b', 'full', 0.3, 0.3, recover=3.0),
             _row('a', 'paper_escape', 1.6, -0.05, collision=True, recover=None),
             _row('b', 'paper_escape', 0.5, 0.15, recover=2.0),
             _row('c', 'paper_escape', 0.3, 0.4, leave=None, recover=None),
+            _row('d', 'paper_escape', 0.3, 0.02, seen=0.29),  # the hand was not seen
             _row('a', 'none', 0.3, -0.1, collision=True)]
     claims = cl.check_claims(rows)
     assert claims['a']['result'] == 'PASS' and claims['a']['scenarios'] == ['a', 'b']
     assert claims['b']['result'] == 'PASS' and claims['b']['scenarios'] == ['b', 'c']
+    assert claims['b']['not_seen'] == ['d (p/lower_arm_right seen 0.29 s)']
+    assert claims['c']['result'] == 'PASS' and claims['c']['scenarios'] == ['a', 'b']
+    assert claims['d']['result'] == 'PASS' and len(claims['d']['scenarios']) == 7
+    assert 'not applicable' in cl.format_claims(claims)
 
 
 def test_claims_fail_with_the_reason():
     rows = [_row('a', 'full', 1.6, -0.01, collision=True), _row('b', 'full'),
-            _row('b', 'paper_escape', 0.5, 0.149), _row('c', 'paper_escape', 0.3, 0.3,
-                                                        recover=2.01),
-            _row('d', 'paper_escape', 0.3, 0.3, recover=None)]
+            _row('b', 'paper_escape', 0.5, 0.149), _row('c', 'paper_escape', 0.3, 0.3),
+            _row('e', 'full', recover=3.01), _row('f', 'full', recover=None, finish=None),
+            _row('g', 'paper', margin=0.09), _row('h', 'paper', limit_share=0.05)]
     claims = cl.check_claims(rows)
     assert claims['a']['result'] == 'FAIL'
     assert [f['scenario'] for f in claims['a']['failures']] == ['a']
     assert 'link_7_t' in claims['a']['failures'][0]['why']
     b = claims['b']
     assert b['result'] == 'FAIL'
-    assert [f['scenario'] for f in b['failures']] == ['b', 'c', 'd']
+    assert [f['scenario'] for f in b['failures']] == ['b']
     assert 'clearance 0.149' in b['failures'][0]['why']
     assert 'sensed 0.300 m' in b['failures'][0]['why']  # the gap the controller saw
-    assert '2.01 s' in b['failures'][1]['why']
-    assert 'never' in b['failures'][2]['why']
+    c = claims['c']
+    assert [f['scenario'] for f in c['failures']] == ['e', 'f']
+    assert 'until 3.01 s' in c['failures'][0]['why']
+    assert 'did not finish' in c['failures'][1]['why'] and 'by the end' in c['failures'][1]['why']
+    d = claims['d']
+    assert [f['scenario'] for f in d['failures']] == ['g paper', 'h paper']
+    assert '0.090 rad' in d['failures'][0]['why'] and '5.0 %' in d['failures'][1]['why']
     assert cl.check_claims([_row('a', 'paper')])['a']['result'] == 'SKIPPED'
     assert cl.check_claims([_row('a', 'paper')])['b']['result'] == 'SKIPPED'
-    # a person passing a fixed part closer than the claim: the reason says no controller can
+    # a person passing a fixed part closer than 0.15 m: the bound less 5 mm is the claim
     bound = {'distance_m': 0.078, 'robot_part': 'torso_link_b1_0',
              'person_part': 'p/lower_arm_right', 'time_s': 5.8}
-    why = cl.check_claims([{**_row('e', 'paper_escape', 0.5, 0.078),
-                            'fixed_bound': bound}])['b']['failures'][0]['why']
-    assert 'no controller can' in why and '0.078 m from torso_link_b1_0' in why
+    at_bound = cl.check_claims([{**_row('e', 'paper_escape', 0.5, 0.0731),
+                                 'fixed_bound': bound}])['b']
+    assert at_bound['result'] == 'PASS'
+    below = cl.check_claims([{**_row('e', 'paper_escape', 0.5, 0.072),
+                              'fixed_bound': bound}])['b']
+    assert below['result'] == 'FAIL' and '< 0.073 m' in below['failures'][0]['why']
 
 
 @pytest.mark.parametrize('stem', ['s01_front_0p3', 's13_hidden_behind_arm'])
@@ -239,12 +256,17 @@ def test_fixed_part_bound(stem):
 
 def test_table_cells():
     r = {**_row('a', 'paper', 0.5, -0.0123, collision=True), 'error_after_leave_m': 0.0031,
-         'finish_time_s': None}
+         'finish_time_s': None, 'productivity': 0.5, 'travel_calm_m': 0.012,
+         'max_error_far_m': 0.0205, 'posture_distance_rad': 0.25,
+         'limit_margin_after_leave_rad': 0.4, 'joint_limit_fraction_after_leave': 0.021}
     cells = tb.table_rows([r])[0]
     assert cells == ['a', 'paper', '0.5', 'yes 0.40 s', '-0.012', '+0.300',
-                     'link_7_t/lower_arm_right', '1.00', '3.1', '-']
-    assert tb.table_rows([{**r, 'time_to_recover_s': None}])[0][7] == 'never'
-    assert tb.table_rows([{**r, 'leave_time_s': None}])[0][7] == '-'
+                     'link_7_t/lower_arm_right', '1.00', '1.00', '3.1', '0.0', '-', '0.50',
+                     '12.0', '20.5', '0.25', '0.40', '2.1']
+    assert len(cells) == len(tb.COLUMNS)
+    recover = tb.COLUMNS.index('recover (s)')
+    assert tb.table_rows([{**r, 'time_to_recover_s': None}])[0][recover] == 'never'
+    assert tb.table_rows([{**r, 'leave_time_s': None}])[0][recover] == '-'
     assert tb.table_rows([{**r, 'sensed_at_min_m': None}])[0][5] == '-'
     text = tb.format_table([r, r])
     assert text.splitlines()[0].split()[:2] == ['scenario', 'variant']
@@ -308,7 +330,11 @@ def test_eval_writes_table_json_runs_and_plots(tmp_path, capsys):
         run = json.loads((out / 'runs' / f"leaving__{r['variant']}.json").read_text())
         assert r['min_clearance_m'] == run['min_clearance']['distance_m']
         assert r['collision'] == run['collisions']['any']
-        assert r['time_to_recover_s'] == run['recovery']['time_to_recover_s']
+        # recovery against the task's own goal (sim/task_metrics.py), the reference's kept
+        assert r['time_to_recover_s'] == run['task_return']['time_to_task_s']
+        assert r['time_to_recover_reference_s'] == run['recovery']['time_to_recover_s']
+        assert r['seen_part'] == run['visibility']['part']
+        assert r['productivity'] is not None and 0.0 <= r['productivity'] <= 1.0 + 1e-9
         assert run['avoidance']['links'] is (r['variant'] == 'paper')
         assert r['approach_speed_m_s'] == 1.5
         # the scenario's fixed-part bound, the same in every row (computed once)
@@ -323,6 +349,8 @@ def test_eval_writes_table_json_runs_and_plots(tmp_path, capsys):
             assert r['error_after_leave_m'] <= 0.005
     assert rows[0]['collision'] and rows[0]['max_position_error_m'] < 1e-6
     assert rows[1]['max_position_error_m'] > 1e-3  # the paper's law gave way
+    nominal = json.loads((out / 'runs' / 'leaving__nominal.json').read_text())
+    assert nominal['on_task_fraction'] == 1.0  # nobody there: the tool holds p0 throughout
     for name in ('eval_summary.png', 'eval_clearance.png'):
         assert (out / name).stat().st_size > 5000
 

@@ -1,0 +1,47 @@
+"""The seen volume (seen_volume.py, V1): the union of the cameras' frusta."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dia10_avoidance.core.model.kinematics import rpy_to_matrix
+from dia10_avoidance.core.perception.depth_projection import CameraModel, Extrinsics
+from dia10_avoidance.core.perception.seen_volume import Frustum, SeenVolume
+
+MODEL = CameraModel(320, 240, 262.5, 262.5, 159.5, 119.5)
+# the paper's Kinect: 2.25 m in front of the robot, 0.96 m high, looking along -x
+KINECT = Frustum(MODEL, Extrinsics(rpy_to_matrix(-np.pi / 2, 0.0, np.pi / 2),
+                                   np.array([2.25, 0.0, 0.96])), 0.8, 4.0)
+
+
+def test_a_frustum_sees_ahead_within_range_and_image():
+    ahead = np.array([[1.0, 0.0, 0.96], [0.816, 0.656, 1.337], [-2.0, 0.0, 0.96],
+                      [2.0, 0.0, 0.96], [1.0, 1.2, 0.96], [1.0, 0.0, 2.2], [3.0, 0.0, 0.96]])
+    got = KINECT.contains(ahead)
+    # on the axis; the tool p0; beyond 4 m; nearer than 0.8 m; 44 deg to the side (the view
+    # is +-31 deg); above the top edge; behind the camera
+    assert got.tolist() == [True, True, False, False, False, False, False]
+
+
+def test_the_corners_project_to_the_image_corners_at_the_range_ends():
+    corners = KINECT.corners()
+    u, v, z = KINECT.project(corners)
+    np.testing.assert_allclose(z, [0.8] * 4 + [4.0] * 4, atol=1e-12)
+    np.testing.assert_allclose(u, [0, 319, 319, 0] * 2, atol=1e-9)
+    np.testing.assert_allclose(v, [0, 0, 239, 239] * 2, atol=1e-9)
+    inner = corners + 1e-6 * (corners.mean(axis=0) - corners)  # on the edges, to rounding
+    assert KINECT.contains(inner).all()
+    assert not KINECT.contains(corners, margin_px=-1.0).any()
+
+
+def test_the_seen_volume_is_the_union():
+    # a short-range camera behind the robot, looking along +x
+    behind = Frustum(MODEL, Extrinsics(rpy_to_matrix(-np.pi / 2, 0.0, -np.pi / 2),
+                                       np.array([-3.0, 0.0, 1.0])), 0.8, 1.5)
+    side = behind
+    both = SeenVolume.of([KINECT, side])
+    pts = np.array([[1.0, 0.0, 0.96], [-1.8, 0.0, 1.0], [-3.0, -3.0, 0.0]])
+    assert KINECT.contains(pts).tolist() == [True, False, False]
+    assert side.contains(pts).tolist() == [False, True, False]
+    assert both.contains(pts).tolist() == [True, True, False]
+    assert not SeenVolume.of([]).contains(pts).any()
