@@ -161,8 +161,12 @@ class Scenario:
         return scenario_from_dict(doc, self.source)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file (a path or a package:// URI)."""
+def load_scenario(path: str | Path, check: bool = False) -> Scenario:
+    """Read and validate a scenario file (a path or a package:// URI). ``check``: also warn
+    (ScenarioWarning) when its people are not physically plausible
+    (:mod:`.scenario_plausibility`: a body through the robot, a reach closing faster than
+    the walking speed, someone still near at the end; it samples the whole run, about a
+    second, so the tools that run a scenario ask for it and the tests do not)."""
     try:
         resolved = resolve(path)
     except FileNotFoundError as exc:
@@ -172,7 +176,12 @@ def load_scenario(path: str | Path) -> Scenario:
         doc = yaml.safe_load(resolved.read_text(encoding='utf-8'))
     except yaml.YAMLError as exc:
         raise ConfigError('<scenario>', str(resolved), f'valid YAML ({exc})') from None
-    return scenario_from_dict(doc, str(resolved))
+    scenario = scenario_from_dict(doc, str(resolved))
+    if check:
+        from .scenario_plausibility import warn  # (it imports this module)
+
+        warn(scenario)
+    return scenario
 
 
 def scenario_from_dict(doc: Any, source: str = '') -> Scenario:

@@ -54,6 +54,7 @@ from dia10_avoidance.core.config.schema import ConfigError
 
 from ..nodes import _blas_threads  # noqa: F401  (one BLAS thread: before numpy loads)
 from ..sim.scenario import Scenario, load_scenario
+from ..sim.scenario_plausibility import findings as plausibility
 from ..sim.task_metrics import productivity
 from ._eval_claims import check_claims, format_claims
 from ._eval_table import format_table, number, row_from_summary
@@ -231,6 +232,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError('--jobs', args.jobs, 'at least 1')
         files = suite_files(args.files)
         scenarios = select({f: load_scenario(f) for f in files}, args.scenario)
+        for s in scenarios.values():  # the loader's plausibility check, on those run
+            for found in plausibility(s):
+                log(f'dia10-eval: warning: scenario {s.name!r}: {found.message}')
         variants = [v for v in VARIANT_NAMES if v in (args.variant or VARIANT_NAMES)]
         for v in variants:  # refuse a variant the controller cannot run before any run
             for s in scenarios.values():

@@ -12,6 +12,7 @@ import pytest
 
 from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.model.body import capsules
+from dia10_avoidance.sim import scenario_plausibility as plausibility
 from dia10_avoidance.sim.clearance import capsule_distances
 from dia10_avoidance.sim.core_objects import robot_model, start_configuration
 from dia10_avoidance.sim.runner import ScenarioRunner
@@ -63,18 +64,18 @@ def test_suite_file_loads_and_is_physically_plausible(path):
     assert text.startswith('# Suite scenario'), 'a comment header saying what it tests'
     assert 'Tests:' in text.split('\nname:')[0]
     s = load_scenario(path)
-    model = robot_model(s)
-    robot = capsules(model.shapes, model.compute(start_configuration(s, model),
-                                                 jacobians=False))
-    arm = np.array(['arm' in label for label in s.people.labels])
-    t = np.arange(0.0, s.duration, 0.02)
-    d = np.array([capsule_distances(robot, s.people.capsules(ti)).min(axis=0) for ti in t])
-    assert d[:, ~arm].min() > 0.0, 'a body walks through the robot'
+    # the loader's checks (sim/scenario_plausibility.py): no body through the robot, no reach
+    # closing faster than the walking speed, everybody gone 3 s before the end
+    assert plausibility.findings(s) == []
     if s.task.mode == 'regulation':  # the way-point task moves the tool into the hand
-        assert d[:, arm].min() < 0.02, 'nobody comes near: the scenario cannot discriminate'
-    near = np.flatnonzero(d.min(axis=1) <= s.metrics.leave_clearance)
-    assert near.size, 'nobody comes within the leave clearance'
-    assert t[near[-1]] <= s.duration - 3.0, 'less than 3 s after the person leaves'
+        model = robot_model(s)
+        robot = capsules(model.shapes, model.compute(start_configuration(s, model),
+                                                     jacobians=False))
+        arm = np.array(['arm' in label for label in s.people.labels])
+        t = np.arange(0.0, s.duration, 0.02)
+        d = np.array([capsule_distances(robot, s.people.capsules(ti))[:, arm].min()
+                      for ti in t])
+        assert d.min() < 0.02, 'nobody comes near: the scenario cannot discriminate'
 
 
 @pytest.mark.parametrize('path', SUITE, ids=[p.stem for p in SUITE])
@@ -102,7 +103,7 @@ def test_suite_reaches_close_no_faster_than_the_walking_speed(path):
         for r in person.reaches:
             rising |= (t[1:] >= r.start) & (t[1:] <= r.start + r.ramp)
         fastest = closing[rising].max()
-        assert fastest <= 1.1 * person.motion.speed, (name, fastest)
+        assert fastest <= 1.1 * person.motion.speed, (name, fastest)  # as the loader checks
         assert fastest >= 0.5 * person.motion.speed, (name, fastest)
 
 

@@ -1,0 +1,96 @@
+"""Is a scenario's cast physically plausible? Checked when a scenario is loaded.
+
+The people follow their script whatever the robot does, so a script can ask for what no
+person does, and a result measured on it means little. With the robot held at its start
+pose, sampled every ``step`` s (docs/scenarios.md, 'Plausibility'):
+
+- ``body``: a head, torso or leg capsule overlaps the robot (a body walks through it);
+- ``reach``: while a reach rises, the person's nearest part closes on the robot faster than
+  ``REACH_FACTOR`` times their walking ``speed`` (the approach speed the results quote);
+- ``gone``: someone is still within the leave clearance later than ``GONE_BEFORE`` s before
+  the end (the return to the task after they leave cannot be measured).
+
+:func:`findings` returns them; :func:`warn` (load_scenario calls it) issues each as a
+:class:`ScenarioWarning` naming the scenario, the person and the time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import warnings
+
+import numpy as np
+
+from dia10_avoidance.core.model.body import capsules
+
+from .clearance import capsule_distances
+from .scenario import Scenario
+
+STEP = 0.1  # s
+REACH_FACTOR = 1.1
+GONE_BEFORE = 3.0  # s
+
+
+class ScenarioWarning(UserWarning):
+    """A scenario that loads but whose people are not plausible (the module docstring)."""
+
+
+@dataclass(frozen=True)
+class Finding:
+    kind: str  # 'body', 'reach' or 'gone'
+    message: str
+
+
+def findings(scenario: Scenario, step: float = STEP) -> list[Finding]:
+    """The plausibility findings of ``scenario`` (empty: plausible, or nobody in it)."""
+    from .core_objects import robot_model, start_configuration  # (imports scenario)
+
+    people = scenario.people
+    if not people.people:
+        return []
+    model = robot_model(scenario)
+    robot = capsules(model.shapes, model.compute(start_configuration(scenario, model),
+                                                 jacobians=False))
+    t = np.arange(0.0, scenario.duration + 1e-9, step)
+    d = np.array([capsule_distances(robot, people.capsules(float(ti))).min(axis=0)
+                  for ti in t])
+    labels = people.labels
+    out: list[Finding] = []
+    body = np.array(['arm' not in label for label in labels])
+    if body.any() and d[:, body].min() <= 0.0:
+        k, j = np.unravel_index(int(np.argmin(np.where(body, d, np.inf))), d.shape)
+        out.append(Finding('body', f'{labels[j]} enters the robot (by {-d[k, j]:.3f} m at '
+                                   f'{t[k]:.2f} s, the robot at its start pose)'))
+    for person in people.people:
+        name = person.motion.name
+        cols = [i for i, label in enumerate(labels) if label.startswith(name + '/')]
+        nearest = d[:, cols].min(axis=1)
+        closing = np.where(nearest[1:] <= scenario.metrics.leave_clearance,
+                           -np.diff(nearest) / step, 0.0)
+        rising = np.zeros(t.size - 1, dtype=bool)
+        for r in person.reaches:
+            rising |= (t[1:] >= r.start) & (t[1:] <= r.start + r.ramp)
+        limit = REACH_FACTOR * person.motion.speed
+        if rising.any() and closing[rising].max() > limit:
+            k = int(np.argmax(np.where(rising, closing, -np.inf)))
+            out.append(Finding('reach', f'{name} closes on the robot at '
+                                        f'{closing[k]:.2f} m/s at {t[k + 1]:.2f} s while '
+                                        f'reaching, faster than {REACH_FACTOR} x the walking '
+                                        f'speed {person.motion.speed} m/s (slow the reach: '
+                                        'a longer ramp)'))
+    near = np.flatnonzero(d.min(axis=1) <= scenario.metrics.leave_clearance)
+    if near.size and t[near[-1]] > scenario.duration - GONE_BEFORE:
+        out.append(Finding('gone', f'someone is within {scenario.metrics.leave_clearance} m '
+                                   f'of the robot until {t[near[-1]]:.2f} s, less than '
+                                   f'{GONE_BEFORE} s before the end ({scenario.duration} s): '
+                                   'the return to the task cannot be measured'))
+    return out
+
+
+def warn(scenario: Scenario, step: float = STEP) -> list[Finding]:
+    """Issue each finding as a :class:`ScenarioWarning`; returns them."""
+    got = findings(scenario, step)
+    for f in got:
+        warnings.warn(f'scenario {scenario.name!r}: {f.message}', ScenarioWarning,
+                      stacklevel=3)
+    return got
