@@ -2,7 +2,7 @@
 
 The people follow their script whatever the robot does, so a script can ask for what no
 person does, and a result measured on it means little. With the robot held at its start
-pose, sampled every ``step`` s (docs/scenarios.md, 'Plausibility'):
+pose, sampled every ``step`` s (docs/evaluation.md, 'Plausibility'):
 
 - ``body``: a head, torso or leg capsule overlaps the robot (a body walks through it);
 - ``reach``: while a reach rises, the person's nearest part closes on the robot faster than
