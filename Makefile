@@ -16,7 +16,7 @@ help:
 	@echo 'make setup   create .venv and install the pinned requirements and this package'
 	@echo 'make test    setup, ruff, then the pytest suite'
 	@echo 'make demo    setup, then the live simulated cell of Experiment 1 (~20 s), plots in out/demo'
-	@echo 'make eval    setup, then the scenario suite under four variants (~10 min), out/eval'
+	@echo 'make eval    setup, then the scenario suite under five variants (~15 min), out/eval'
 	@echo 'make lint    ruff only'
 	@echo 'make bench   run dia10-bench (all suites), JSON on the last line'
 
@@ -46,7 +46,7 @@ demo: $(STAMP)
 	$(VENV)/bin/dia10-demo $(DEMO_ARGS)
 
 # The scenario suite (scenarios/suite) under none / paper / paper_escape / full
-# (dia10-eval, docs/evaluation.md): the table and two safety claims on stdout, eval.json,
+# (dia10-eval, docs/evaluation.md): the table and four claims on stdout, eval.json,
 # each run's result and the figures in out/eval. EVAL_ARGS passes options, for example
 # EVAL_ARGS='--scenario s0[1-5]* --variant paper --jobs 1'.
 EVAL_ARGS ?=

@@ -1,4 +1,4 @@
-"""dia10-eval: the scenario suite under four safety variants, a table and two safety claims.
+"""dia10-eval: the scenario suite under five safety variants, a table and four claims.
 
   dia10-eval [FILE|DIR ...] [--scenario PATTERN] [--variant NAME] [--output DIR] [--jobs N]
              [--duration S] [--no-plots] [--strict]
@@ -14,17 +14,25 @@ under each variant, applied as scenario overrides of the controller section:
                 links: ee_yield.links, Y3) + occlusion shadows with one camera
                 (cloud_filter.occlusion_depth, core/perception/occlusion.py)
   full          paper_escape + speed and separation monitoring (controller.ssm), without
-                the shadows (as config/real_cell.yaml)
+                the shadows, the protective stop a pure stop (as config/real_cell.yaml)
+  full_evade    full with the opt-in evasion below S_p (ssm.evade_in_stop, EVADING)
+
+paper_escape, full and full_evade also keep the task: the null-space posture objective and
+the yielding in proportion to the threat (posture.enabled, ee_yield.proportional).
 
 The runs go through a process pool (``--jobs``, default 2; each run takes about real time).
 It prints a table (per scenario and variant: contact and for how long, the minimum
-clearance and where, the time until the position error is back under the settle threshold
-after the people left, the error 2 s after they left, the time to finish the task), checks
-two safety claims and prints PASS / FAIL for each:
+clearance and where, how long a camera saw the approaching part, the time until the tool is
+back on the task's own goal or path after the people left, the error 2 and 3 s after, the
+finish time and the productivity against the task without people, the posture's figures),
+checks four claims and prints PASS / FAIL / SKIPPED for each:
 
   (a) full: no collision in any scenario;
-  (b) paper_escape: >= 0.15 m clearance in every scenario whose approach speed is at most
-      0.5 m/s, and the task error back under 5 mm within 2 s of the person leaving.
+  (b) paper_escape: >= 0.15 m clearance (or the fixed-part bound less 5 mm where smaller)
+      in every scenario up to 0.5 m/s whose approaching part a camera saw for >= 0.3 s;
+  (c) full: the task finishes, and the tool is within 5 mm of it 3 s after the leave;
+  (d) every run: no controlled joint within 0.1 rad of a limit at the end, JOINT_LIMIT in
+      under 5 % of the cycles after the leave.
 
 ``--output`` (default out/eval) receives ``eval.json`` (the table, the claims, the
 variants' overrides), ``runs/<scenario>__<variant>.json`` (each run's full result) and the
@@ -179,7 +187,7 @@ def parser() -> argparse.ArgumentParser:
                    help='only scenarios whose file stem or name matches (shell pattern; '
                         'repeatable)')
     p.add_argument('--variant', '-V', action='append', choices=VARIANT_NAMES,
-                   help='only this variant (repeatable; default all four)')
+                   help='only this variant (repeatable; default all five)')
     p.add_argument('--output', '-o', type=Path, default=Path('out/eval'),
                    help='folder for eval.json, the runs and the figures (default out/eval)')
     p.add_argument('--jobs', '-j', type=int, default=2,

@@ -223,18 +223,20 @@ def test_bad_clouds_and_joint_states_are_dropped_reported_and_fusion_works(ros, 
         counted(lambda: joints_pub.publish(joint_state(DIA10_JOINTS, DIA10_START, stamp)),
                 'joint_states_in')
 
+    stamps = []  # every cloud's stamp: a fused cloud carries its oldest input's
+
     def publish_b():
-        stamp = clock.now().to_msg()
-        posed(stamp)
-        pub_b.publish(cloud(near_b, stamp=stamp))
+        stamps.append(clock.now().to_msg())
+        posed(stamps[-1])
+        pub_b.publish(cloud(near_b, stamp=stamps[-1]))
 
     first = _until(publish_b, out, lambda m: m.width > 0, 'camera B points')
     np.testing.assert_allclose(cloud_to_xyz(first), near_b, atol=1e-6)
-    stamps = []
 
     def publish_a():
         # B again too, so a fresh view of B is there to fuse with (fusion_max_age) even when
-        # the first tries are lost to a best-effort reader under load.
+        # the first tries are lost to a best-effort reader under load (then the fusion takes
+        # an earlier B, and the fused stamp is that B's).
         stamps.append(clock.now().to_msg())
         posed(stamps[-1])
         pub_b.publish(cloud(near_b, stamp=stamps[-1]))
