@@ -1,6 +1,9 @@
 """The claims dia10-eval checks over its table, PASS / FAIL / SKIPPED.
 
-  (a) full: no collision in any scenario;
+  (a) full (the protective stop a stop, as the standard has it): no contact while the arm
+      moves, and during PROTECTIVE_STOP no robot part approaches a person faster than
+      0.01 m/s (contact with the arm at rest is listed apart); full_evade (the opt-in
+      evasion): no contact at all;
   (b) paper_escape, every scenario whose approach speed is at most 0.5 m/s and whose
       approaching body part (the person part of the least clearance) a camera saw for at
       least 0.3 s before the closest approach: clearance >= 0.15 m, or the fixed-part bound
@@ -19,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+CLAIM_STOP_SPEED = 0.01  # m/s, claim (a): approach during PROTECTIVE_STOP
 CLAIM_CLEARANCE = 0.15  # m, claim (b)
 CLAIM_SLOW = 0.5  # m/s, claim (b): scenarios with an approach speed up to this
 CLAIM_SEEN = 0.3  # s, claim (b): the approaching part seen at least this long
@@ -40,16 +44,35 @@ def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     with the scenarios that fail and why."""
     rows = list(rows)
     full = [r for r in rows if r['variant'] == 'full']
-    fails_a = [{'scenario': r['scenario'],
-                'why': f"contact {r['contact_time_s']:.3f} s "
-                       f"({r.get('contact_moving_s') or 0.0:.3f} s of it moving) from "
-                       f"{r['first_contact_s']:.2f} s, {r['robot_part']} / "
-                       f"{r['person_part']}, overlap {r['deepest_overlap_m']:.3f} m"}
-               for r in full if r['collision']]
-    # not the claim, a diagnostic: contacts with the arm at rest (a protective stop)
-    a = _claim('full layer: no collision in any scenario', full, fails_a,
-               contact_while_moving=[r['scenario'] for r in full
-                                     if (r.get('contact_moving_s') or 0.0) > 0.0])
+    evade = [r for r in rows if r['variant'] == 'full_evade']
+    fails_a = []
+    for r in full:
+        moving = r.get('contact_moving_s') or 0.0
+        if moving > 0.0:
+            fails_a.append({'scenario': r['scenario'], 'why': (
+                f"contact while the arm moved, {moving:.3f} s, from {r['first_contact_s']:.2f} s, "
+                f"{r['robot_part']} / {r['person_part']}")})
+        stop = r.get('stop_approach_m_s')
+        if stop is not None and stop > CLAIM_STOP_SPEED:
+            after = r.get('stop_approach_after_stop_time_m_s')
+            fails_a.append({'scenario': r['scenario'], 'why': (
+                f'a robot part approached a person at {stop:.3f} m/s during PROTECTIVE_STOP '
+                f'(> {CLAIM_STOP_SPEED} m/s; once the stopping time had passed: '
+                f"{'-' if after is None else format(after, '.3f')} m/s)")})
+    for r in evade:
+        if r['collision']:
+            fails_a.append({'scenario': r['scenario'], 'variant': 'full_evade', 'why': (
+                f"full_evade: contact {r['contact_time_s']:.3f} s "
+                f"({r.get('contact_moving_s') or 0.0:.3f} s of it moving) from "
+                f"{r['first_contact_s']:.2f} s, {r['robot_part']} / {r['person_part']}, "
+                f"overlap {r['deepest_overlap_m']:.3f} m")})
+    # not the claim, a diagnostic: contacts with the arm at rest (a person reaching into a
+    # stopped arm, which the standard allows)
+    a = _claim('full: no contact while the arm moves, no approach faster than '
+               f'{CLAIM_STOP_SPEED} m/s in a protective stop; full_evade: no contact',
+               full + evade, fails_a,
+               contact_at_rest=[r['scenario'] for r in full if r['collision']
+                                and not (r.get('contact_moving_s') or 0.0) > 0.0])
     return {'a': a, 'b': _claim_b(rows), 'c': _claim_c(full), 'd': _claim_d(rows)}
 
 
@@ -121,10 +144,9 @@ def format_claims(claims: Mapping[str, Any]) -> str:
         c = claims[key]
         lines.append(f"claim ({key}) {c['result']}: {c['claim']}")
         lines.extend(f"    {f['scenario']}: {f['why']}" for f in c['failures'])
-        if key == 'a' and c['result'] == 'FAIL':
-            moving = c['contact_while_moving']
-            lines.append('    (not the claim) contact while the arm moved in: '
-                         + (', '.join(moving) if moving else 'none'))
+        if key == 'a' and c.get('contact_at_rest'):
+            lines.append('    (not the claim) full, contact with the arm at rest in: '
+                         + ', '.join(c['contact_at_rest']))
         if key == 'b' and c.get('not_seen'):
             lines.append('    not applicable (approaching part not seen long enough): '
                          + ', '.join(c['not_seen']))

@@ -6,8 +6,8 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 COLUMNS = ('scenario', 'variant', 'v (m/s)', 'contact', 'min clear (m)', 'sensed (m)',
-           'closest', 'seen (s)', 'recover (s)', 'e +2s (mm)', 'e +3s (mm)', 'finish (s)',
-           'prod', 'calm (mm)', 'far (mm)', '|q-q0|', 'margin', 'JL %')
+           'closest', 'seen (s)', 'stop v (m/s)', 'recover (s)', 'e +2s (mm)', 'e +3s (mm)',
+           'finish (s)', 'prod', 'calm (mm)', 'far (mm)', '|q-q0|', 'margin', 'JL %')
 
 
 def number(value: float | None, fmt: str) -> str:
@@ -33,7 +33,7 @@ def table_rows(rows: Iterable[Mapping[str, Any]]) -> list[list[str]]:
         out.append([r['scenario'], r['variant'], f"{r['approach_speed_m_s']:.1f}", contact,
                     number(r['min_clearance_m'], '+.3f'),
                     number(r.get('sensed_at_min_m'), '+.3f'), closest,
-                    number(r.get('seen_s'), '.2f'), recover,
+                    number(r.get('seen_s'), '.2f'), _stop(r), recover,
                     _mm(r['error_after_leave_m']), _mm(r.get('error_3s_after_leave_m')),
                     number(r['finish_time_s'], '.2f'), number(r.get('productivity'), '.2f'),
                     _mm(r.get('travel_calm_m')), _mm(r.get('max_error_far_m')),
@@ -41,6 +41,15 @@ def table_rows(rows: Iterable[Mapping[str, Any]]) -> list[list[str]]:
                     number(r.get('limit_margin_after_leave_rad'), '.2f'),
                     number(None if jl is None else 100.0 * jl, '.1f')])
     return out
+
+
+def _stop(r: Mapping[str, Any]) -> str:
+    """The fastest approach of a robot part to a person during PROTECTIVE_STOP, over the
+    whole stop and (after /) once the stopping time had passed; '-': no stop."""
+    whole, after = r.get('stop_approach_m_s'), r.get('stop_approach_after_stop_time_m_s')
+    if whole is None:
+        return '-'
+    return f'{whole:.3f}/{number(after, ".3f")}'
 
 
 def _mm(value: float | None) -> str:
@@ -94,8 +103,20 @@ def row_from_summary(summary: Mapping[str, Any], variant: str, scenario: str,
         'seen_part': summary['visibility']['part'],
         'on_task_fraction': summary.get('on_task_fraction'), 'productivity': None,
         'contact_moving_s': None,
+        # PROTECTIVE_STOP's fastest approach to a person (true geometry, sim/runner.py)
+        'stop_approach_m_s': _stop_figure(summary, 'max_approach_speed_m_s'),
+        'stop_approach_after_stop_time_m_s': _stop_figure(
+            summary, 'max_approach_speed_after_stop_time_m_s'),
         'max_position_error_m': summary['position_error']['max'],
         'finish_time_s': summary['task']['finish_time_s'],
         'status_fraction': summary['status_fraction'],
         'real_time_factor': summary.get('performance', {}).get('real_time_factor'),
     }
+
+
+def _stop_figure(summary: Mapping[str, Any], key: str) -> float | None:
+    """A protective-stop figure of the run, None when it never stopped."""
+    stop = summary.get('protective_stop') or {}
+    if not stop.get('duration_s'):
+        return None
+    return stop.get(key)

@@ -173,9 +173,12 @@ def test_occlusion_shadows_for_paper_escape_with_one_camera():
 # claims -------------------------------------------------------------------------------------
 
 def _row(scenario, variant, speed=0.3, clearance=0.2, collision=False, leave=5.0,
-         recover=1.0, seen=1.0, finish=10.0, margin=0.5, limit_share=0.0):
+         recover=1.0, seen=1.0, finish=10.0, margin=0.5, limit_share=0.0, moving=None,
+         stop=None):
     return {'scenario': scenario, 'variant': variant, 'approach_speed_m_s': speed,
             'collision': collision, 'contact_time_s': 0.4 if collision else 0.0,
+            'contact_moving_s': (0.4 if collision else 0.0) if moving is None else moving,
+            'stop_approach_m_s': stop, 'stop_approach_after_stop_time_m_s': stop,
             'first_contact_s': 3.0 if collision else None,
             'deepest_overlap_m': 0.02 if collision else 0.0, 'min_clearance_m': clearance,
             'min_clearance_time_s': 3.1, 'robot_part': 'arm_left_link_7_t_0',
@@ -187,30 +190,39 @@ def _row(scenario, variant, speed=0.3, clearance=0.2, collision=False, leave=5.0
 
 
 def test_claims_pass():
-    rows = [_row('a', 'full', 1.6, 0.01), _row('b', 'full', 0.3, 0.3, recover=3.0),
+    rows = [_row('a', 'full', 1.6, 0.01, stop=0.0),
+            _row('b', 'full', 0.3, -0.02, recover=3.0, collision=True, moving=0.0),
+            _row('a', 'full_evade', 1.6, 0.05),
             _row('a', 'paper_escape', 1.6, -0.05, collision=True, recover=None),
             _row('b', 'paper_escape', 0.5, 0.15, recover=2.0),
             _row('c', 'paper_escape', 0.3, 0.4, leave=None, recover=None),
             _row('d', 'paper_escape', 0.3, 0.02, seen=0.29),  # the hand was not seen
             _row('a', 'none', 0.3, -0.1, collision=True)]
     claims = cl.check_claims(rows)
-    assert claims['a']['result'] == 'PASS' and claims['a']['scenarios'] == ['a', 'b']
+    # full: a person reaching into the arm at rest is not the claim's, but it is listed
+    assert claims['a']['result'] == 'PASS' and claims['a']['scenarios'] == ['a', 'b', 'a']
+    assert claims['a']['contact_at_rest'] == ['b']
+    assert 'at rest in: b' in cl.format_claims(claims)
     assert claims['b']['result'] == 'PASS' and claims['b']['scenarios'] == ['b', 'c']
     assert claims['b']['not_seen'] == ['d (p/lower_arm_right seen 0.29 s)']
     assert claims['c']['result'] == 'PASS' and claims['c']['scenarios'] == ['a', 'b']
-    assert claims['d']['result'] == 'PASS' and len(claims['d']['scenarios']) == 7
+    assert claims['d']['result'] == 'PASS' and len(claims['d']['scenarios']) == 8
     assert 'not applicable' in cl.format_claims(claims)
 
 
 def test_claims_fail_with_the_reason():
-    rows = [_row('a', 'full', 1.6, -0.01, collision=True), _row('b', 'full'),
+    rows = [_row('a', 'full', 1.6, -0.01, collision=True), _row('b', 'full', stop=0.0),
+            _row('i', 'full', stop=0.02), _row('j', 'full_evade', collision=True, moving=0.0),
             _row('b', 'paper_escape', 0.5, 0.149), _row('c', 'paper_escape', 0.3, 0.3),
             _row('e', 'full', recover=3.01), _row('f', 'full', recover=None, finish=None),
             _row('g', 'paper', margin=0.09), _row('h', 'paper', limit_share=0.05)]
     claims = cl.check_claims(rows)
     assert claims['a']['result'] == 'FAIL'
-    assert [f['scenario'] for f in claims['a']['failures']] == ['a']
-    assert 'link_7_t' in claims['a']['failures'][0]['why']
+    a = claims['a']['failures']
+    assert [f['scenario'] for f in a] == ['a', 'i', 'j']
+    assert 'while the arm moved' in a[0]['why'] and 'link_7_t' in a[0]['why']
+    assert '0.020 m/s during PROTECTIVE_STOP' in a[1]['why']
+    assert a[2]['why'].startswith('full_evade: contact')  # the evasion: no contact at all
     b = claims['b']
     assert b['result'] == 'FAIL'
     assert [f['scenario'] for f in b['failures']] == ['b']
@@ -264,10 +276,13 @@ def test_table_cells():
          'max_error_far_m': 0.0205, 'posture_distance_rad': 0.25,
          'limit_margin_after_leave_rad': 0.4, 'joint_limit_fraction_after_leave': 0.021}
     cells = tb.table_rows([r])[0]
-    assert cells == ['a', 'paper', '0.5', 'yes 0.40 s', '-0.012', '+0.300',
-                     'link_7_t/lower_arm_right', '1.00', '1.00', '3.1', '0.0', '-', '0.50',
-                     '12.0', '20.5', '0.25', '0.40', '2.1']
+    assert cells == ['a', 'paper', '0.5', 'yes 0.40 s (0.40 moving)', '-0.012', '+0.300',
+                     'link_7_t/lower_arm_right', '1.00', '-', '1.00', '3.1', '0.0', '-',
+                     '0.50', '12.0', '20.5', '0.25', '0.40', '2.1']
     assert len(cells) == len(tb.COLUMNS)
+    stop = tb.COLUMNS.index('stop v (m/s)')
+    assert tb.table_rows([{**r, 'stop_approach_m_s': 0.1176,
+                           'stop_approach_after_stop_time_m_s': 0.0}])[0][stop] == '0.118/0.000'
     recover = tb.COLUMNS.index('recover (s)')
     assert tb.table_rows([{**r, 'time_to_recover_s': None}])[0][recover] == 'never'
     assert tb.table_rows([{**r, 'leave_time_s': None}])[0][recover] == '-'

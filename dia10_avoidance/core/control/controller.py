@@ -219,7 +219,10 @@ class ReactiveController:
         if pause is not None:
             pause()
         if self.tracker.time is not None and float(t) <= self.tracker.time:
-            if float(t) == self.tracker.time:  # fused clouds can share their oldest stamp
+            # A fused cloud carries its oldest input's stamp, which can be the previous
+            # cloud's or older (another camera's newest frame lost): no new measurement, the
+            # motion is kept. A stamp further back than obstacle_timeout is a restart.
+            if self.tracker.time - float(t) <= self.cfg.safety.obstacle_timeout:
                 return replace(built, motion=self.tracker.motion)
             self.tracker.reset()
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -379,7 +382,7 @@ class ReactiveController:
                 flags |= StatusFlags.ESCAPING
         offset = (None if self.yielding is None
                   else self.yielding.step(f_r, fields.links, frame, theta_c, dt,
-                                          threat_scale(self.threat, fields, frame, obstacles)))
+                                          threat_scale(self.threat, fields, frame, seen)))
         law = cartesian_law(ref, frame, f_r, offset, speed, cfg)
         self._tracking_error = math.sqrt(float(np.dot(law.position_error,
                                                       law.position_error)))  # ||e_p||
@@ -394,8 +397,11 @@ class ReactiveController:
         flags |= joint.flags
         u_null = joint.u_null
         if self.posture is not None:  # posture.py (P1-P4), in the same null space
-            u_null = u_null + self.posture.step(theta_c, joint.solution.pinv.project,
-                                                fields.avoiding, dt)
+            u_p = self.posture.step(theta_c, joint.solution.pinv.null_motion, fields.avoiding,
+                                    dt)
+            # a blocked joint's zeroed column is a null direction of the reduced Jacobian
+            # that still moves the tool: the posture leaves it still, as u_null does
+            u_null = u_null + np.where(joint.blocked, 0.0, u_p)
         limited = self.limiter.apply(joint.u_task, u_null, theta_c, box_speed,
                                      joint.solution.projected)
         if limited.at_limit:

@@ -8,14 +8,18 @@ null space of the task Jacobian (J_w^# of eq. 14, pseudo_inverse.py),
 
     g_i   = -k_q w_i (theta_i - q0_i)                                    (P1: toward q0)
             + k_l (m_0 - m_i^-)_+ - k_l (m_0 - m_i^+)_+                  (P2: off the limits)
-    u_P   = f J_w^# g,   scaled so that max_i |u_P,i| <= v_P             (P3)
+    u_P   = f J_w^# W^-1 g,   scaled so that max_i |u_P,i| <= v_P        (P3)
 
 with m_i^- = theta_i - theta_min,i and m_i^+ = theta_max,i - theta_i the margins (rad),
 m_0 the margin below which (P2) acts, w_i >= 0 the joint weights of (P1) (w_1 = 0 leaves
 the torso free), k_q, k_l in 1/s. The motion is the steepest descent of the potential
 P = k_q/2 sum w_i (theta_i - q0_i)^2 + k_l/2 sum (m_0 - m_i)_+^2 projected into the null
-space, so dP/dt = -f g^T J_w^# g <= 0 whenever the task holds (J u_P = 0: the tool does not
-move). (P2) is as strong as (P1) at a margin k_q w_i |theta_i - q0_i| / k_l below m_0.
+space in W's metric, as the link repulsion's J_w^# W^-1 sigma (eq. 14-15): J_w^# W^-1 =
+W^-1/2 N W^-1/2 with N the null-space projector of J W^-1/2, symmetric and positive
+semi-definite, so dP/dt = -f g^T J_w^# W^-1 g <= 0 for any joint weights W, and J u_P = 0:
+the tool does not move. A joint whose column the solve took out (at a soft limit) is left
+still by the controller. (P2) is as strong as (P1) at a margin k_q w_i |theta_i - q0_i| /
+k_l below m_0.
 
 The fade f in [0, 1] (P4) follows its target f* at no more than 1 / T_f per second: f* = 0
 while a field acts (an obstacle point within the fields' range of a link sphere or the tool,
@@ -68,8 +72,8 @@ class PostureObjective:
 
     def step(self, theta: np.ndarray, project: Callable[[np.ndarray], np.ndarray],
              near: bool, dt: float) -> np.ndarray:
-        """u_P of (P3) (n,) rad/s for this cycle; ``project`` maps a joint vector to its
-        null-space part J_w^# (pseudo_inverse.WeightedPseudoInverse.project); ``near``: a
+        """u_P of (P3) (n,) rad/s for this cycle; ``project`` maps a joint vector g to
+        J_w^# W^-1 g (pseudo_inverse.WeightedPseudoInverse.null_motion); ``near``: a
         field acts this cycle (f* = 0); ``dt`` the cycle time (s). The preferred configuration is
         the first ``theta`` seen when none was given."""
         if self.preferred is None:

@@ -30,6 +30,7 @@ class JointSolution:
     u_task: np.ndarray  # (n,) rad/s
     u_null: np.ndarray  # (n,) alpha J_w^# W^-1 sigma, rad/s (0 without sigma)
     flags: StatusFlags  # JOINT_LIMIT (a column blocked), DECELERATING_SINGULARITY (damped)
+    blocked: np.ndarray  # (n,) bool: the joints whose columns were taken out (held still)
 
 
 class WeightedSolve:
@@ -76,7 +77,7 @@ class WeightedSolve:
             # projector row is e_j), but the joint still moves the tool: keep it still. The
             # rest of u_null is the null-space motion of the other joints' Jacobian.
             u_null = np.where(out, 0.0, u_null)
-        return JointSolution(solution, solution.u_task, u_null, flags)
+        return JointSolution(solution, solution.u_task, u_null, flags, out)
 
     def blocked(self, theta: np.ndarray, u_task: np.ndarray,
                 speed: float) -> np.ndarray | None:

@@ -41,10 +41,28 @@ def test_the_motion_is_in_the_null_space_and_descends_the_potential(robot, profi
     pinv = weighted_pseudo_inverse(jac, np.ones(robot.n), 1e-3, 0.0)
     p = objective(robot, theta_c - 3.0)
     p.fade = 1.0
-    u = p.step(theta_c, pinv.project, near=False, dt=0.002)
+    u = p.step(theta_c, pinv.null_motion, near=False, dt=0.002)
     assert np.abs(u).max() == pytest.approx(0.3)  # capped at v_P (P3)
     assert np.linalg.norm(jac @ u) < 1e-9  # the tool does not move
     assert float(p.gradient(theta_c) @ u) > 0.0  # dP/dt = -g . u < 0
+
+
+def test_the_motion_descends_the_potential_for_any_joint_weights(robot, profile):
+    """With the joint-limit weights W != I (eq. 10-13) J_w^# alone is an oblique projector,
+    under which g . J_w^# g can be negative; J_w^# W^-1 g (P3) is a descent for every W."""
+    theta = np.array(profile.robot.start_configuration)
+    q = robot.with_controlled(robot.neutral(), theta) if theta.shape != (robot.nq,) else theta
+    theta_c = robot.controlled(q)
+    jac = robot.compute(q).jacobian
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        weights = 1.0 + rng.exponential(10.0, robot.n)
+        pinv = weighted_pseudo_inverse(jac, weights, 1e-3, 0.0)
+        p = objective(robot, theta_c + rng.normal(0.0, 0.5, robot.n))
+        p.fade = 1.0
+        u = p.step(theta_c, pinv.null_motion, near=False, dt=0.002)
+        assert np.linalg.norm(jac @ u) < 1e-8
+        assert float(p.gradient(theta_c) @ u) >= -1e-12
 
 
 def test_the_fade_leaves_and_returns_at_its_rate(robot):
