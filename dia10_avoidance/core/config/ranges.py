@@ -34,9 +34,10 @@ from dia10_avoidance.core.config.schema import ConfigError
 
 def monitor_input(controller: ControllerConfig) -> bool:
     """Whether the controller takes the monitor's own input (``topics.monitor``): when it
-    is set and the monitor or the escape (the tracker) runs."""
-    return bool(controller.topics.monitor) and (controller.ssm.enabled
-                                                or controller.escape.enabled)
+    is set and the monitor runs. The escape alone tracks the fields' points: the longer
+    range would cost the controller's process about a tenth of a core at 30 Hz for
+    velocities the escape uses only within the fields' range."""
+    return bool(controller.topics.monitor) and controller.ssm.enabled
 
 
 def slowing_range(controller: ControllerConfig) -> float:
