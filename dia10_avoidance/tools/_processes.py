@@ -78,18 +78,30 @@ class ProcessGroup:
 
     # stopping ----------------------------------------------------------------------------
     def _signal(self, s: Started, sig: int) -> None:
-        if s.proc.poll() is None:
+        if self._alive(s):
             with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.killpg(s.proc.pid, sig)
 
+    @staticmethod
+    def _alive(s: Started) -> bool:
+        """The process or anything left in its process group (a child that outlives the
+        process started, e.g. still shutting down after it) is running."""
+        if s.proc.poll() is None:
+            return True
+        try:
+            os.killpg(s.proc.pid, 0)
+        except (ProcessLookupError, PermissionError):
+            return False
+        return True
+
     def stop(self, reason: str = '') -> dict[str, int | None]:
         """End every process: SIGINT, then SIGTERM, then SIGKILL; their exit codes."""
-        running = [s for s in self.started if s.proc.poll() is None]
+        running = [s for s in self.started if self._alive(s)]
         if running:
             self.say(f'stopping {", ".join(s.name for s in running)}'
                      + (f' ({reason})' if reason else ''))
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            running = [s for s in self.started if s.proc.poll() is None]
+            running = [s for s in self.started if self._alive(s)]
             if not running:
                 break
             if sig != signal.SIGINT:
@@ -98,7 +110,7 @@ class ProcessGroup:
             for s in running:
                 self._signal(s, sig)
             deadline = time.monotonic() + self.shutdown_timeout
-            while time.monotonic() < deadline and any(s.proc.poll() is None for s in running):
+            while time.monotonic() < deadline and any(self._alive(s) for s in running):
                 time.sleep(0.02)
         for s in self.started:
             with contextlib.suppress(subprocess.TimeoutExpired):

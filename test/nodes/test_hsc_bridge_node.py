@@ -291,7 +291,9 @@ def test_loss_reordering_and_duplicates_are_survived_and_accounted_exactly(ros):
     # Motion continued at the commanded speed (stalls of this loaded machine aside).
     dt = (last.header.stamp.sec - first.header.stamp.sec
           + (last.header.stamp.nanosec - first.header.stamp.nanosec) * 1e-9)
-    assert 0.5 * 0.2 * dt < last.position[0] - first.position[0] <= 0.2 * dt + 0.002
+    # (the states' stamps are taken when each is sent, not when its position was
+    # integrated: 0.01 rad allows 50 ms of such jitter on a loaded machine)
+    assert 0.5 * 0.2 * dt < last.position[0] - first.position[0] <= 0.2 * dt + 0.01
     window = states.messages[states.messages.index(first):states.messages.index(last)]
     assert np.mean([abs(m.velocity[0] - 0.2) < 1e-9 for m in window]) > 0.8
 
