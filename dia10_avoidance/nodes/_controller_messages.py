@@ -4,15 +4,17 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 import numpy as np
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from dia10_avoidance.core.control.controller import ControlOutput
+from dia10_avoidance.core.control.loop_timing import loop_timing
 from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.control.status import ControllerStatus, flag_names
 
@@ -197,3 +199,39 @@ def tracking_status(out: ControlOutput | None, obstacles: ObstacleSet) -> Diagno
                        'escape.rotation_deg': np.degrees(esc.rotation)})
     status.values = [KeyValue(key=k, value=text(v)) for k, v in values.items()]
     return status
+
+
+def loop_values(loop: Any, period_ms: float, callbacks_realtime: str | None,
+                pause: Callable[[], None]) -> dict[str, object]:
+    """The control loop's diagnostic values (its timing, errors and scheduling); ``pause``
+    lets the 500 Hz loop run between the pieces."""
+    stats = loop.stats
+    pause()
+    values: dict[str, object] = {f'loop.{k}': v for k, v in stats.summary().items()}
+    pause()
+    periods, _, lateness = stats.samples()
+    values.update({f'loop.{k}': v for k, v in loop_timing(periods, lateness,
+                                                            period_ms).items()})
+    pause()
+    values['loop.errors'] = loop.errors
+    values['loop.realtime'] = (loop.realtime_error or
+                               ('SCHED_FIFO' if loop.realtime_active else 'off'))
+    values['callbacks.realtime'] = callbacks_realtime or 'off'
+    return values
+
+
+def diagnostics_array(level: int, message: str, values: dict[str, object],
+                      out: ControlOutput | None, ssm: bool, tracked: ObstacleSet | None,
+                      stamp: Time) -> DiagnosticArray:
+    """The controller's /diagnostics: the loop status, with SSM the monitor's, with the
+    tracker (``tracked``: the set it ran on) the tracking's."""
+    status = DiagnosticStatus(level=level, name='controller: control loop',
+                              hardware_id='controller', message=message,
+                              values=[KeyValue(key=k, value=text(v)) for k, v in values.items()])
+    msg = DiagnosticArray(status=[status])
+    if ssm:
+        msg.status.append(ssm_status(out))
+    if tracked is not None:
+        msg.status.append(tracking_status(out, tracked))
+    msg.header.stamp = stamp
+    return msg

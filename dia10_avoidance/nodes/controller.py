@@ -38,7 +38,7 @@ import sys
 import threading
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import rclpy
@@ -53,7 +53,6 @@ from dia10_avoidance.core.config.controller import ControllerConfig
 from dia10_avoidance.core.config.ranges import check_node_profile, monitor_input, params_files
 from dia10_avoidance.core.control.controller import ControlOutput, ReactiveController
 from dia10_avoidance.core.control.inputs import capture_time
-from dia10_avoidance.core.control.loop_timing import loop_timing
 from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.model.kinematics import quaternion_to_matrix
 from dia10_avoidance.core.model.loading import load_robot
@@ -69,11 +68,10 @@ from dia10_avoidance.io.messages import (
 from ._controller_messages import (
     control_markers,
     cycle_values,
+    diagnostics_array,
     goal_pose,
+    loop_values,
     obstacle_values,
-    ssm_status,
-    text,
-    tracking_status,
 )
 from ._liveness import note as note_input
 from ._params import declare_config
@@ -358,19 +356,9 @@ class Controller(Node):
     # diagnostics and markers (executor thread) ----------------------------------------------
     def _publish_diagnostics(self) -> None:
         out = self._last_out
-        stats = self.loop.stats
         self._yield_until = time.monotonic() + _YIELD_BUDGET
-        self._yield_to_loop()
-        values: dict[str, object] = {f'loop.{k}': v for k, v in stats.summary().items()}
-        self._yield_to_loop()
-        periods, _, lateness = stats.samples()
-        values.update({f'loop.{k}': v for k, v in
-                       loop_timing(periods, lateness, self.period * 1e3).items()})
-        self._yield_to_loop()
-        values['loop.errors'] = self.loop.errors
-        values['loop.realtime'] = (self.loop.realtime_error or
-                                   ('SCHED_FIFO' if self.loop.realtime_active else 'off'))
-        values['callbacks.realtime'] = self._callbacks_realtime or 'off'
+        values = loop_values(self.loop, self.period * 1e3, self._callbacks_realtime,
+                             self._yield_to_loop)
         with self._lock:
             values.update({f'dropped.{k}': v for k, v in self.dropped.items()})
             obstacles = self._obstacles
@@ -378,17 +366,10 @@ class Controller(Node):
         level, message = cycle_values(out, values)
         values.update(obstacle_values(list(self.cloud_ms), list(self.capture_ms), obstacles,
                                       monitor, time.monotonic()))
-        status = DiagnosticStatus(level=level, name='controller: control loop',
-                                  hardware_id='controller', message=message,
-                                  values=[KeyValue(key=k, value=text(v))
-                                          for k, v in values.items()])
-        msg = DiagnosticArray(status=[status])
-        if self.ctrl.ssm is not None:
-            msg.status.append(ssm_status(out))
         tracked = monitor if self.ctrl.monitor_input else obstacles
-        if self.ctrl.tracker is not None and tracked is not None:
-            msg.status.append(tracking_status(out, tracked))
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg = diagnostics_array(level, message, values, out, self.ctrl.ssm is not None,
+                                tracked if self.ctrl.tracker is not None else None,
+                                self.get_clock().now().to_msg())
         self._yield_to_loop()
         self.diag_pub.publish(msg)
 

@@ -64,6 +64,7 @@ from .core_objects import (
 )
 from .depth_render import Capsule, robot_primitives
 from .metrics import summarise
+from .run_records import StopWatch, contact_split, fill_skipped, percentiles, record_cycle
 from .scenario import Scenario
 from .series import Series, json_clean
 from .task_metrics import on_task_fraction, task_figures
@@ -273,7 +274,7 @@ class ScenarioRunner:
         shapes = model.shapes
         evaluated = np.zeros(steps, dtype=bool)
         last_clearance = -math.inf
-        stop = _StopWatch()
+        stop = StopWatch()
         ages: list[float] = []  # capture to the first command that uses it, s
         wall0 = time.perf_counter()
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix='perception') as worker:
@@ -297,7 +298,7 @@ class ScenarioRunner:
                 theta = drive.theta.copy()
                 out = ctrl.step(theta, obstacles, t, t, monitor)
                 # 4. record
-                _record(series, k, t, theta, drive.velocity, out)
+                record_cycle(series, k, t, theta, drive.velocity, out)
                 # The true clearance at every step while it is below CLOSE, else every
                 # SPARSE steps (in SPARSE * dt = 20 ms nothing in the cell moves CLOSE).
                 if last_clearance < CLOSE or k % SPARSE == 0 or k == steps - 1:
@@ -317,7 +318,7 @@ class ScenarioRunner:
                     stop.note(approach_speed(before, after, self.people.capsules(t), dt),
                               out.ssm.stopped_for)
             frames.finish()
-        _fill_skipped(series, evaluated)
+        fill_skipped(series, evaluated)
         wall = time.perf_counter() - wall0
         summary = summarise(series, sc, model, self._final_target())
         summary.update(task_figures(series, sc, model))
@@ -325,10 +326,10 @@ class ScenarioRunner:
         summary['visibility'] = approach_visibility(
             self.visibility, summary['min_clearance'], self.people.labels, self.cameras)
         summary['pipeline'] = self._pipeline_summary()
-        summary['pipeline']['capture_to_command_ms'] = _percentiles(ages)
+        summary['pipeline']['capture_to_command_ms'] = percentiles(ages)
         summary['protective_stop'] = {
             **stop.summary(dt, sc.section('controller').ssm.stop_time),
-            **_contact_split(series, dt)}
+            **contact_split(series, dt)}
         summary['performance'] = {
             'wall_s': wall, 'real_time_factor': sc.duration / wall if wall > 0 else math.inf,
             'perception_s': frames.perception_s, 'waited_for_perception_s': frames.waited_s,
@@ -365,44 +366,6 @@ class ScenarioRunner:
         return np.array(cfg.goal_position, dtype=float), rot
 
 
-class _StopWatch:
-    """During PROTECTIVE_STOP: the largest speed at which any robot part approaches any
-    person, from the true geometry (clearance.approach_speed), per cycle; over the whole
-    stop and once its stopping time has passed (the braking done)."""
-
-    def __init__(self) -> None:
-        self.speeds: list[tuple[float, float]] = []  # (speed, s since the stop began)
-
-    def note(self, speed: float, stopped_for: float) -> None:
-        self.speeds.append((speed, stopped_for))
-
-    def summary(self, dt: float, stop_time: float) -> dict[str, Any]:
-        return {'duration_s': len(self.speeds) * dt,
-                'max_approach_speed_m_s': max((v for v, _ in self.speeds), default=0.0),
-                'max_approach_speed_after_stop_time_m_s': max(
-                    (v for v, since in self.speeds if since > stop_time + 1e-9), default=0.0)}
-
-
-AT_REST = 1e-3  # rad/s: an arm with every joint slower than this is at rest
-
-
-def _contact_split(series: Series, dt: float) -> dict[str, float]:
-    """Contact time (true clearance < 0) while the arm moves, the standard's criterion, and
-    with the arm at rest (every joint below AT_REST), reported apart."""
-    contact = series.clearance < 0.0
-    moving = np.abs(series.velocity).max(axis=1) > AT_REST
-    return {'contact_moving_s': float((contact & moving).sum() * dt),
-            'contact_at_rest_s': float((contact & ~moving).sum() * dt)}
-
-
-def _percentiles(ages: list[float]) -> dict[str, float]:
-    """p50 and p99 of ages (s) in ms (NaN without any)."""
-    if not ages:
-        return {'p50': math.nan, 'p99': math.nan}
-    p50, p99 = np.percentile(np.array(ages) * 1e3, [50.0, 99.0])
-    return {'p50': float(p50), 'p99': float(p99)}
-
-
 def run_scenario(scenario: Scenario) -> RunResult:
     """Run one scenario in simulated time."""
     return ScenarioRunner(scenario).run()
@@ -412,43 +375,3 @@ def run_nominal(scenario: Scenario) -> RunResult:
     """The same task without people and cameras (nothing to see): the baseline of the
     productivity ratio (sim/task_metrics.py)."""
     return ScenarioRunner(scenario.variant(people=[]), perceive=False).run()
-
-
-def _sensed_gap(out: Any) -> float:
-    """The least gap (m) the controller sensed in one cycle (inf: nothing in range)."""
-    gap = math.inf
-    if out.links is not None and out.links.clearance.size:
-        gap = min(gap, float(out.links.clearance.min()))
-    if out.ee is not None:
-        gap = min(gap, float(out.ee.clearance))
-    return gap
-
-
-def _fill_skipped(series: Series, evaluated: np.ndarray) -> None:
-    """Linear interpolation of the clearance (and p where missing) between evaluated steps."""
-    idx = np.flatnonzero(evaluated & np.isfinite(series.clearance))
-    if idx.size == 0:
-        return
-    skipped = ~evaluated
-    series.clearance[skipped] = np.interp(series.t[skipped], series.t[idx],
-                                          series.clearance[idx])
-    near = np.searchsorted(idx, np.flatnonzero(skipped)).clip(0, idx.size - 1)
-    series.robot_capsule[skipped] = series.robot_capsule[idx[near]]
-    series.person_capsule[skipped] = series.person_capsule[idx[near]]
-
-
-def _record(series: Series, k: int, t: float, theta: np.ndarray, velocity: np.ndarray,
-            out: Any) -> None:
-    """Row ``k`` of the series from one controller cycle (the clearance apart)."""
-    series.t[k] = t
-    series.theta[k] = theta
-    series.velocity[k] = velocity
-    series.u[k] = out.u
-    series.status[k] = int(out.status)
-    series.sensed[k] = _sensed_gap(out)
-    if out.frame is not None:
-        series.p[k] = out.frame.tool_position
-    if out.reference is not None:
-        series.p_d[k] = out.reference.position
-        series.e_p[k] = out.position_error
-        series.e_o[k] = float(np.linalg.norm(out.orientation_error))

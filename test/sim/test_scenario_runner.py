@@ -165,22 +165,22 @@ def test_not_back_on_the_task_is_reported_as_none(robot):
 
 
 def test_contact_is_split_by_whether_the_arm_moves():
-    from dia10_avoidance.sim.runner import AT_REST, _contact_split
+    from dia10_avoidance.sim.run_records import AT_REST, contact_split
     from dia10_avoidance.sim.series import Series
 
     s = Series.empty(6, 8)
     s.clearance[:] = [0.1, -0.01, -0.02, -0.01, 0.05, -0.03]
     s.velocity[:] = 0.0
     s.velocity[1:3, 2] = 10 * AT_REST  # moving while in contact for two steps
-    split = _contact_split(s, 0.002)
+    split = contact_split(s, 0.002)
     assert split == {'contact_moving_s': pytest.approx(0.004),
                      'contact_at_rest_s': pytest.approx(0.004)}
 
 
 def test_the_stop_figures_tell_braking_from_after_it():
-    from dia10_avoidance.sim.runner import _StopWatch
+    from dia10_avoidance.sim.run_records import StopWatch
 
-    watch = _StopWatch()
+    watch = StopWatch()
     for k, speed in enumerate([0.09, 0.05, 0.0, 0.0, 0.004]):
         watch.note(speed, 0.1 * k)  # braking for 0.3 s, then at rest
     out = watch.summary(0.1, 0.3)

@@ -39,11 +39,9 @@ implementation of the compiled laws runs is chosen once, by ``laws`` (laws.py).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from dia10_avoidance.core.config.controller import ControllerConfig
 from dia10_avoidance.core.config.schema import ConfigError
@@ -56,6 +54,7 @@ from dia10_avoidance.core.control.laws import ControlLaws, default_laws
 from dia10_avoidance.core.control.link_repulsion import LinkField
 from dia10_avoidance.core.control.motion_limits import CommandLimiter
 from dia10_avoidance.core.control.obstacle_fields import NO_FIELDS
+from dia10_avoidance.core.control.obstacle_intake import ObstacleIntake
 from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.control.output import ControlOutput, status_of
 from dia10_avoidance.core.control.posture import posture_objective
@@ -159,6 +158,8 @@ class ReactiveController:
         self.stop = (StopStage(cfg, self.separation, self.limiter, self.limits, self.period)
                      if self.separation is not None else None)
         self.posture = posture_objective(cfg.posture, robot, self.n)
+        self.intake = ObstacleIntake(cfg, self.tracker, self.separation is not None,
+                                     self.monitor_input)
         self._t_prev: float | None = None
         self._tau = 0.0
         self._restart = True  # restart the reference from the measured pose
@@ -176,58 +177,15 @@ class ReactiveController:
     # obstacle sets ----------------------------------------------------------------------------
     def observe(self, points: np.ndarray, t: float,
                 pause: Callable[[], None] | None = None) -> ObstacleSet:
-        """The obstacle set of one cloud (k x 3 points, base frame, m) captured at ``t``
-        (s, the clock of :meth:`step`: the camera's stamp, not the arrival): grouped and
-        indexed (obstacles.py) and, without ``monitor_input``, when escape or SSM is on, with
-        the monitor's index and the tracked velocities (``motion``). Call it from one
-        thread, once per cloud, in time order (a stamp that goes back restarts the tracker;
-        the same stamp again keeps its motion). ``pause`` is called between the pieces of
-        the work (the node lets its control loop run there)."""
-        obs = self.cfg.obstacles
-        built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause,
-                                  obs.min_points)
-        if self.monitor_input:
-            return built
-        return self._monitored(built, points, t, pause)
+        """The obstacle set of one cloud captured at ``t`` (s, the camera's stamp):
+        :meth:`.obstacle_intake.ObstacleIntake.observe` (its calling rules)."""
+        return self.intake.observe(points, t, pause)
 
     def observe_monitor(self, points: np.ndarray, t: float,
                         pause: Callable[[], None] | None = None) -> ObstacleSet:
-        """With ``monitor_input``: the set of one cloud of the monitor's input (out to
-        ``ssm.monitor_range``, core/perception/monitor_cloud.py) for the monitor and the
-        tracker, which then see the whole range while the fields keep theirs. Same calling
-        rules as :meth:`observe` (its own thread order, its own stamps)."""
-        obs = self.cfg.obstacles
-        built = ObstacleSet.build(points, t, obs.cluster_tolerance, obs.max_obstacles, pause,
-                                  obs.min_points)
-        return self._monitored(built, points, t, pause)
-
-    def _monitored(self, built: ObstacleSet, points: np.ndarray, t: float,
-                   pause: Callable[[], None] | None) -> ObstacleSet:
-        """``built`` with the monitor's index and the tracked velocities, as they are on."""
-        if self.separation is not None:
-            # the monitor's own index: every point of the groups it counts (not noise), for
-            # one nearest-point query per cycle over its longer range
-            kept = [o.points for o in built.obstacles
-                    if o.points.shape[0] >= self.cfg.ssm.min_points]
-            if kept:
-                if pause is not None:
-                    pause()
-                tree = cKDTree(np.vstack(kept), balanced_tree=False, compact_nodes=False)
-                built = replace(built, separation_tree=tree)
-        if self.tracker is None:
-            return built
-        if pause is not None:
-            pause()
-        if self.tracker.time is not None and float(t) <= self.tracker.time:
-            # A fused cloud carries its oldest input's stamp, which can be the previous
-            # cloud's or older (another camera's newest frame lost): no new measurement, the
-            # motion is kept. A stamp further back than obstacle_timeout is a restart.
-            if self.tracker.time - float(t) <= self.cfg.safety.obstacle_timeout:
-                return replace(built, motion=self.tracker.motion)
-            self.tracker.reset()
-        pts = np.asarray(points, dtype=float).reshape(-1, 3)
-        self.tracker.update(pts, float(t))
-        return replace(built, motion=self.tracker.motion)
+        """With ``monitor_input``: the set of one cloud of the monitor's own input,
+        :meth:`.obstacle_intake.ObstacleIntake.observe_monitor`."""
+        return self.intake.observe_monitor(points, t, pause)
 
     # commands between cycles ---------------------------------------------------------------
     def set_goal(self, position: Sequence[float], rotation: np.ndarray) -> None:
