@@ -45,7 +45,7 @@ DEMO_ARGS ?=
 demo: $(STAMP)
 	$(VENV)/bin/dia10-demo $(DEMO_ARGS)
 
-# The scenario suite (scenarios/suite) under none / paper / paper_escape / full
+# The scenario suite (scenarios/suite) under none / paper / paper_escape / full / full_evade
 # (dia10-eval, docs/evaluation.md): the table and four claims on stdout, eval.json,
 # each run's result and the figures in out/eval. EVAL_ARGS passes options, for example
 # EVAL_ARGS='--scenario s0[1-5]* --variant paper --jobs 1'.
