@@ -90,6 +90,7 @@ controller:
       voxel_size: 0.05           # m
       cluster_radius: 0.1        # m
       confirm_hits: 3            # frames before a track reports a velocity
+      split_share: 0.5           # a new cluster mostly where a confirmed track was: a piece (T5)
     escape:                      # beyond eq. 22: turn f_r away from a fast obstacle's path
       enabled: false             # off = the paper's law
       rate_threshold: 1.0        # Vdot_r_max of the paper, m/s^2

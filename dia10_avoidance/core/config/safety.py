@@ -64,6 +64,12 @@ class TrackerConfig:
     max_coast_time: float = param(
         0.5, 'a track without a cluster for longer than this is deleted, whatever the frame '
         'count', low=0.0, low_open=True, high=10.0, unit='s')
+    split_share: float = param(
+        0.5, 'a cluster no track claims, of whose voxels at least this share lie within '
+        'cluster_radius of the voxels of one confirmed track in the previous frame, is a '
+        'piece of that track (it split off): it starts confirmed, with the velocity of that '
+        'track; 0 turns this off (every such cluster starts tentative, of unknown speed)',
+        low=0.0, high=1.0)
 
     def validate(self) -> None:
         if self.voxel_size > self.cluster_radius:

@@ -50,6 +50,16 @@ Steps 1-3 are clustering.py's, the frozen result of the queries motion.py's.
    tentative track dies at its first miss, a confirmed one after ``max_misses``
    consecutive misses or ``max_coast_time`` s without a cluster (it coasts on (T2) until
    then).
+8. Splits: an unassociated cluster C that lies where a confirmed track i was one frame
+   before is a piece of i that split off (a wall cut in two by the arm in front of it, a
+   person's arm separating from the body), not something new. With V_C its voxels and
+   W_i the previous frame's voxels of track i,
+
+       share_i = |{v in V_C : min_w in W_i ||v - w|| <= cluster_radius}| / |V_C|     (T5)
+
+   and i* the confirmed track of the largest share; if share_i* >= ``split_share``, the new
+   track starts confirmed with p = z, v = v_i*, P = diag(sigma_m^2, P_vv,i*). A cluster
+   where no confirmed track was (a person coming into view) starts tentative as in 7.
 
 Queries (cheap, for a 500 Hz loop): :meth:`ObstacleTracker.velocity_near` finds, for each
 query point (the end effector, each control sphere), the nearest clustered voxel of the
@@ -148,6 +158,7 @@ class ObstacleTracker:
         if self._t is not None and t <= self._t:
             raise ValueError(f'time stamp {t} is not after the previous one {self._t}')
         clusters = cluster_points(points, self.config)
+        previous = self._motion  # the previous frame's voxels and tracks, for (T5)
         if self._t is not None:
             self._drop(t - self._last > self.config.max_coast_time)
             self._predict(t - self._t)
@@ -164,7 +175,7 @@ class ObstacleTracker:
         cluster_track = np.full(len(clusters.centres), _NO_TRACK, dtype=np.int64)
         cluster_track[matched_clusters] = matched_tracks
         unmatched = np.setdiff1d(np.arange(len(clusters.centres)), matched_clusters)
-        cluster_track[unmatched] = self._birth(clusters, unmatched, t)
+        cluster_track[unmatched] = self._birth(clusters, unmatched, t, previous)
         dead = np.concatenate([dead, np.zeros(len(unmatched), dtype=bool)])
         cluster_track = self._drop(dead, cluster_track)
         self._build_query(clusters, cluster_track)
@@ -223,20 +234,52 @@ class ObstacleTracker:
         self._voxels[tracks] = clusters.voxel_counts[cl]
         self._points[tracks] = clusters.point_counts[cl]
 
-    def _birth(self, clusters: Clusters, cl: np.ndarray, t: float) -> np.ndarray:
-        """New tentative tracks for the clusters ``cl``; returns their track indices."""
+    def _split_parents(self, clusters: Clusters, cl: np.ndarray,
+                       previous: ObstacleMotion) -> np.ndarray:
+        """(T5): for each cluster of ``cl``, the index of the live confirmed track it split
+        off from, or -1."""
+        parents = np.full(len(cl), _NO_TRACK, dtype=np.int64)
+        share = self.config.split_share
+        if share <= 0.0 or len(cl) == 0 or previous.tree is None or not previous.confirmed.any():
+            return parents
+        d, k = previous.tree.query(clusters.voxel_centres,
+                                   distance_upper_bound=self.config.cluster_radius)
+        owner = np.full(len(d), _NO_TRACK, dtype=np.int64)
+        near = np.isfinite(d)
+        owner[near] = previous.voxel_track[k[near]]
+        known = owner >= 0
+        known[known] = previous.confirmed[owner[known]]
+        for n, j in enumerate(cl):
+            mine = clusters.voxel_cluster == j
+            owners, counts = np.unique(owner[mine & known], return_counts=True)
+            if len(owners) == 0 or counts.max() < share * np.count_nonzero(mine):
+                continue
+            alive = np.flatnonzero(self._ids == previous.ids[owners[np.argmax(counts)]])
+            if len(alive):
+                parents[n] = alive[0]
+        return parents
+
+    def _birth(self, clusters: Clusters, cl: np.ndarray, t: float,
+               previous: ObstacleMotion) -> np.ndarray:
+        """New tracks for the clusters ``cl`` (tentative, or confirmed pieces of a track
+        that split, (T5)); returns their track indices."""
         k = len(cl)
         first = len(self._ids)
+        parents = self._split_parents(clusters, cl, previous)
+        split = parents >= 0
         x = np.zeros((k, 2, 3))
         x[:, 0, :] = clusters.centres[cl]
+        x[split, 1, :] = self._x[parents[split], 1, :]
         P = np.zeros((k, 2, 2))
         P[:, 0, 0] = self.config.measurement_sigma ** 2
         P[:, 1, 1] = self.config.init_speed_sigma ** 2
+        P[split, 1, 1] = self._P[parents[split], 1, 1]
+        hits = np.where(split, max(self.config.confirm_hits, 1), 1)
         self._x = np.concatenate([self._x, x])
         self._P = np.concatenate([self._P, P])
         self._ids = np.concatenate([self._ids, self._next_id + np.arange(k)])
         self._next_id += k
-        self._hits = np.concatenate([self._hits, np.ones(k, dtype=np.int64)])
+        self._hits = np.concatenate([self._hits, hits.astype(np.int64)])
         self._misses = np.concatenate([self._misses, np.zeros(k, dtype=np.int64)])
         self._born = np.concatenate([self._born, np.full(k, t)])
         self._last = np.concatenate([self._last, np.full(k, t)])

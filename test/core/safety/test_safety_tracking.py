@@ -180,6 +180,79 @@ def test_tracks_are_confirmed_after_three_frames_and_deleted_after_misses():
     assert tracker.approach_speed(probe) == 0.0  # nobody there
 
 
+def wall(rng: np.random.Generator, gap=None, step: float = 0.02) -> np.ndarray:
+    """A wall behind the robot (x = -1.5 m, 2 m x 1 m), freshly noisy each frame; ``gap``
+    (y0, y1) hides a vertical strip of it (the arm in front of it, seen from the camera)."""
+    y, z = np.meshgrid(np.arange(-1.0, 1.0, step), np.arange(0.5, 1.5, step))
+    pts = np.column_stack([np.full(y.size, -1.5), y.ravel(), z.ravel()])
+    pts += rng.normal(0.0, 0.005, pts.shape)
+    if gap is not None:
+        pts = pts[(pts[:, 1] < gap[0]) | (pts[:, 1] > gap[1])]
+    return pts
+
+
+def _split_wall(config: TrackerConfig) -> ObstacleTracker:
+    rng = np.random.default_rng(11)
+    tracker = ObstacleTracker(config)
+    for k in range(10):
+        tracker.update(wall(rng), k / RATE)
+    assert len(confirmed(tracker)) == 1 and len(tracker.tracks) == 1
+    tracker.update(wall(rng, gap=(0.2, 0.45)), 10 / RATE)  # cut in two: a new cluster
+    return tracker
+
+
+def test_a_piece_that_splits_off_a_confirmed_track_keeps_its_velocity():
+    """(T5): the unclaimed piece of a wall cut in two is confirmed at once, still, so the
+    monitor does not take it for a person of unknown speed."""
+    probe = np.array([0.0, 0.3, 1.0])
+    tracker = _split_wall(TrackerConfig())
+    assert len(tracker.tracks) == 2 and all(t.confirmed for t in tracker.tracks)
+    assert not tracker.motion.tentative_in_view
+    assert tracker.approach_speed(probe) == pytest.approx(0.0, abs=0.1)
+    piece = max(tracker.tracks, key=lambda t: t.track_id)
+    assert piece.track_id == 1 and np.linalg.norm(piece.velocity) < 0.1
+    # with the rule off, the piece is new, of unknown speed
+    off = _split_wall(TrackerConfig(split_share=0.0))
+    assert off.motion.tentative_in_view and off.approach_speed(probe) is None
+    assert sum(t.confirmed for t in off.tracks) == 1
+
+
+def test_a_moving_obstacle_that_splits_gives_both_pieces_its_velocity():
+    rng = np.random.default_rng(12)
+    tracker = ObstacleTracker(TrackerConfig())
+    v = np.array([-0.8, 0.0, 0.0])
+    start = np.array([1.8, 0.2, 1.0])
+    for k in range(20):
+        tracker.update(blob(rng, start + v * (k / RATE)), k / RATE)
+    centre = start + v * (20 / RATE)
+    cut = blob(rng, centre, visible=lambda d: np.abs(d[:, 1]) > 0.06)  # two halves
+    tracker.update(cut, 20 / RATE)
+    assert len(tracker.tracks) == 2 and all(t.confirmed for t in tracker.tracks)
+    for track in tracker.tracks:
+        np.testing.assert_allclose(track.velocity, v, atol=0.2)
+
+
+def test_something_new_beside_a_confirmed_track_is_still_of_unknown_speed():
+    """A cluster where no confirmed track was a frame before (a person coming into view
+    0.3 m in front of the wall, or where only a tentative track was) starts tentative."""
+    rng = np.random.default_rng(13)
+    tracker = ObstacleTracker(TrackerConfig())
+    for k in range(10):
+        tracker.update(wall(rng), k / RATE)
+    person = blob(rng, (-1.0, 0.0, 1.0), radius=0.15, n=800)
+    tracker.update(np.concatenate([wall(rng), person]), 10 / RATE)
+    assert tracker.motion.tentative_in_view
+    assert tracker.approach_speed(np.array([0.0, 0.0, 1.0])) is None
+    new = [t for t in tracker.tracks if not t.confirmed]
+    assert len(new) == 1 and np.linalg.norm(new[0].position - [-0.95, 0.0, 1.0]) < 0.1
+    # the next frame it is cut in two: neither piece inherits from a tentative track
+    halves = blob(rng, (-1.0, 0.0, 1.0), radius=0.15, n=800,
+                  visible=lambda d: np.abs(d[:, 2]) > 0.06)
+    tracker.update(np.concatenate([wall(rng), halves]), 11 / RATE)
+    assert tracker.motion.tentative_in_view
+    assert sum(not t.confirmed for t in tracker.tracks) >= 1
+
+
 def test_a_gap_longer_than_the_coast_time_deletes_every_track():
     tracker = run_constant_velocity((-0.5, 0.0, 0.0), seconds=0.5)
     assert len(confirmed(tracker)) == 1
