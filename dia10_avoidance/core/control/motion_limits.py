@@ -16,7 +16,15 @@ d_i^- = theta_i - theta_min,i - margin the room left to each (soft) limit:
    target along the straight line, as far as |delta u_i| <= a_i dt allows for every joint;
    the null-space part does the same with what is left of each joint's budget. So the
    tool keeps to its path while a self-motion speeds up or slows down (a plain blend of the
-   whole command would let the change of a fast null-space motion bend the task).
+   whole command would let the change of a fast null-space motion bend the task). What is
+   left is signed: the null part may change joint i by any d_i with
+   |delta task_i + d_i| <= a_i dt, the change of the command itself. A null part moving
+   opposite to the task part there does not use up the joint's budget but gives it back.
+   With |delta task_i| subtracted instead, two parts that step 4 had left large and
+   opposite at a joint held at its bound (task +X, null -X: the clamp of a null-space push
+   charged to the task) could never unwind. The task part spent the joint's budget each
+   cycle, the null part got none, its blend factor fell to ~1e-9 and froze the whole
+   self-motion, and the arm went on with a stale one (JOINT_LIMIT to the end of a run).
 4. Safety last: u is clamped into the box of step 1, so no joint is ever commanded past
    its soft limit (theta + u dt <= theta_max - margin), whatever the previous command.
 
@@ -140,12 +148,13 @@ def limit_command(u_task: np.ndarray, u_null: np.ndarray, prev_task: np.ndarray,
     # part what is left of it, so a fast self-motion never bends the tool off its path.
     budget = limits.max_acceleration * dt
     task, s_a = accelerate(prev_task, base, limits.max_acceleration, dt)
-    left = np.maximum(budget - np.abs(task - prev_task), 0.0)
+    low = -budget - (task - prev_task)  # what the null part may change, signed (step 3)
+    high = budget - (task - prev_task)
     start = prev_null
     if prev_null_projected is not None:
-        start, _ = blend(prev_null, prev_null_projected, left)
-        left = np.maximum(left - np.abs(start - prev_null), 0.0)
-    null, s_n = blend(start, s_null * u_null, left)
+        start, _ = blend_between(prev_null, prev_null_projected, low, high)
+        low, high = low - (start - prev_null), high - (start - prev_null)
+    null, s_n = blend_between(start, s_null * u_null, low, high)
     u = task + null
     clamped_u = np.minimum(np.maximum(u, lo), hi)
     vmax = speed_scale * limits.max_velocity
@@ -240,12 +249,14 @@ def _limit_kernel(wanted, previous, has_projected, theta, dt, speed_scale,
         s_null = max(0.0, s_null)
     budget = max_acceleration * dt  # step 3, the task first
     task, s_a = blend(prev_task, base, budget)
-    left = np.maximum(budget - np.abs(task - prev_task), 0.0)
+    low = -budget - (task - prev_task)
+    high = budget - (task - prev_task)
     start = prev_null
     if has_projected:
-        start, _ = blend(prev_null, projected, left)
-        left = np.maximum(left - np.abs(start - prev_null), 0.0)
-    null, s_n = blend(start, s_null * u_null, left)
+        start, _ = blend_between(prev_null, projected, low, high)
+        low = low - (start - prev_null)
+        high = high - (start - prev_null)
+    null, s_n = blend_between(start, s_null * u_null, low, high)
     u = task + null
     clamped_u = np.minimum(np.maximum(u, lo), hi)  # step 4
     clamped = np.empty(n, dtype=np.bool_)
@@ -273,22 +284,36 @@ BLEND_TOLERANCE = 1e-9
 
 
 @compiled
-def blend(start, target, budget):  # pragma: no cover - compiled
-    """start + s (target - start) with the largest s in [0, 1] keeping |change_i| <= budget_i
-    (a budget below BLEND_TOLERANCE counts as that for s, and its joint is clipped):
-    (the new vector, s). The one implementation, for the kernel and the numpy code."""
+def blend_between(start, target, low, high):  # pragma: no cover - compiled
+    """start + s (target - start) with the largest s in [0, 1] keeping each change within
+    [low_i, high_i] (low_i <= 0 <= high_i): (the new vector, s). A bound within
+    BLEND_TOLERANCE of 0 counts as that tolerance for s, and its joint is then clipped into
+    the real bound. The one implementation, for the kernel and the numpy code."""
     delta = target - start
     s = 1.0
     for i in range(start.shape[0]):
-        size = abs(delta[i])
-        room = max(budget[i], BLEND_TOLERANCE)
-        if size * s > room:
-            s = room / size
+        d = delta[i]
+        if d > 0.0:
+            room = max(high[i], BLEND_TOLERANCE)
+            if d * s > room:
+                s = room / d
+        elif d < 0.0:
+            room = min(low[i], -BLEND_TOLERANCE)
+            if d * s < room:
+                s = room / d
     out = target.copy() if s >= 1.0 else start + s * delta
     for i in range(start.shape[0]):
-        if budget[i] < BLEND_TOLERANCE and abs(s * delta[i]) > budget[i]:
-            out[i] = start[i] + min(max(s * delta[i], -budget[i]), budget[i])
+        step = s * delta[i]
+        if step > high[i] or step < low[i]:
+            out[i] = start[i] + min(max(step, low[i]), high[i])
     return out, s
+
+
+@compiled
+def blend(start, target, budget):  # pragma: no cover - compiled
+    """blend_between with the symmetric bounds [-budget_i, budget_i]: |change_i| <= budget_i
+    (a budget below BLEND_TOLERANCE counts as that for s, and its joint is clipped)."""
+    return blend_between(start, target, -budget, budget)
 
 
 def accelerate(u_prev: np.ndarray, target: np.ndarray, max_acceleration: np.ndarray,

@@ -95,7 +95,8 @@ def test_yielding_closed_loop_is_the_same_by_both_paths(robot, profile, links):
     pairs = lockstep(robot, profile, forearm_blob, 4.0, **{
         'ee_yield.enabled': True, 'ee_yield.max_offset': 0.3, 'ee_yield.links': links})
     assert_same_outputs(pairs)
-    assert max(np.linalg.norm(a.yield_offset) for a, _ in pairs) > 0.1  # it did yield
+    # it did yield (eq. 22 alone gives way by 5 mm at most)
+    assert max(np.linalg.norm(a.yield_offset) for a, _ in pairs) > 0.05
     if not links:  # the paper's law runs a joint into its limit
         assert any(a.limited.at_limit for a, _ in pairs)
 

@@ -79,6 +79,36 @@ def test_position_guard_never_lets_a_joint_cross_its_soft_limit():
             prev_task, prev_null = out.task, out.null
 
 
+@pytest.mark.parametrize('compiled', [False, True], ids=['reference', 'compiled'])
+def test_parts_left_opposite_at_a_bound_unwind_and_the_self_motion_follows(compiled):
+    """Joint 0 at its soft lower limit, its stored parts large and opposite (task +0.4, null
+    -0.4 rad/s: a null-space push into the bound that step 4 charged to the task part), and a
+    stale self-motion on the other joints. The targets ask for a new self-motion on joints
+    1-3 and nothing of joint 0. The null part must reach its target within a few budgets'
+    worth of cycles, every joint's command changing by at most a_i dt a cycle. (With the
+    budget left as a_i dt - |delta task_i| the task part used joint 0's budget every cycle,
+    the null part's blend factor stayed at ~1e-9 and the stale self-motion went on.)"""
+    from dia10_avoidance.core.control.motion_limits import limit_command_compiled
+
+    limit = limit_command_compiled if compiled else limit_command
+    lim = limits()
+    theta = np.array([-1.0 + 0.02, 0.0, 0.0, 0.0])  # joint 0 at its soft lower limit
+    prev_task = np.array([0.4, 0.0, 0.0, 0.0])
+    prev_null = np.array([-0.4, 0.3, -0.3, 0.2])  # the stale self-motion
+    u_task = np.zeros(4)
+    u_null = np.array([0.0, -0.2, 0.1, 0.0])
+    u_prev = prev_task + prev_null
+    for k in range(200):
+        out = limit(u_task, u_null, prev_task, prev_null, theta, DT, lim)
+        assert np.abs(out.u - u_prev).max() <= 10.0 * DT + 1e-9, k
+        assert out.u[0] >= 0.0  # never further into the bound
+        np.testing.assert_allclose(out.task + out.null, out.u, atol=1e-12)
+        theta = theta + out.u * DT
+        prev_task, prev_null, u_prev = out.task, out.null, out.u
+    np.testing.assert_allclose(out.null, u_null, atol=1e-9)
+    np.testing.assert_allclose(out.task, u_task, atol=1e-9)
+
+
 def test_braking_room_caps_speed_near_a_limit_and_stopping_is_always_allowed():
     lim = limits()
     lo, hi = lim.velocity_box(np.array([0.96, 0.97, -0.975, 0.0]), DT)

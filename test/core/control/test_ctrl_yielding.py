@@ -104,9 +104,10 @@ def test_link_yield_without_active_pairs_is_zero_and_far_pairs_push_nothing(robo
 
 def test_with_link_yield_a_pinned_forearm_gives_way_and_the_tool_returns(robot, profile):
     """A blob that closes on the forearm (link 4) from the robot's right and stays there:
-    the paper's law moves the forearm only in the null space of the tool's task and the blob
-    ends on it; with the links driving the offset (Y3) the forearm keeps 15 cm, the tool
-    gave way for it, and after the blob has left the tool is back within 5 mm in 2 s."""
+    yielding to the tool alone, the forearm moves only in the null space of the tool's task
+    and the blob comes within 15 cm of it; with the links driving the offset (Y3) the forearm
+    keeps 15 cm, the tool gave way for it, and after the blob has left the tool is back
+    within 5 mm in 2 s."""
     from ctrl_sim import Sim, controller
 
     target = np.array([0.733, 0.52, 1.147])  # s06's reach: 3 cm inside the forearm
@@ -131,8 +132,8 @@ def test_with_link_yield_a_pinned_forearm_gives_way_and_the_tool_returns(robot, 
     plain_clear, _, plain_offset = run()
     clear, e_p, offset = run(**{'ee_yield.links': True})
     held = slice(round(2.0 / 0.002), round(3.0 / 0.002))  # blob at rest on the forearm
-    assert plain_clear[held].min() < 0.0  # the paper's law: the blob is on the forearm
+    assert plain_clear[held].min() < 0.15  # yielding to the tool alone: 5.5 cm are left
     assert clear[held].min() > 0.15  # with (Y3) the forearm keeps 15 cm from it
-    # the task gave way for it: 0.234 m against 0.136 m, by both paths
+    # the task gave way for it: 0.234 m against 0.094 m, by both paths
     assert offset[held].min() > plain_offset[held].max() + 0.075
     assert e_p[round(5.6 / 0.002):].max() < 5e-3  # back within 2 s of leaving (3.6 s)
