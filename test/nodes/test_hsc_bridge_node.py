@@ -315,16 +315,17 @@ def newest_host_packet(sock: socket.socket) -> tuple[int, int]:
         sock.settimeout(0.0)
 
 
-# Retried once: its deadlines (a 100 ms robot timeout, start-up waits, a stream's
-# rate) can be missed when the 2-core machine stalls a process; the failures seen
-# passed when run again.
+# Retried once: its start-up waits can be missed when the 2-core machine stalls a
+# process. Its robot timeout is 1 s, not 0.1 s: the exact counts below hold only while
+# the link stays up, and a stall of this test's own process of more than 0.1 s between two
+# states once dropped it (the counts never matched, twice, on a slow host).
 @pytest.mark.flaky(reruns=1)
 def test_forged_state_packets_are_rejected_and_robot_silence_is_a_fault(ros):
     host_port, robot_port, foreign_port = free_udp_ports(3)
     profile = ros.profile({'hsc_bridge': {
         'local_port': host_port, 'robot_port': robot_port, 'key_env': 'DIA10_TEST_KEY',
-        'diagnostics_period': 0.2, 'robot_timeout': 0.1, 'echo_window': 1000,
-        'hello_after': 1.0}})
+        'diagnostics_period': 0.2, 'robot_timeout': 1.0, 'echo_window': 1000,
+        'hello_after': 2.0}})
     status = ros.subscribe(DiagnosticStatus, 'hsc/status')
     diag = ros.subscribe(DiagnosticArray, '/diagnostics')
     states = ros.subscribe(JointState, 'joint_states')

@@ -12,7 +12,7 @@ import subprocess
 import sys
 
 import pytest
-from ros_harness import ROOT, NodeProcess
+from ros_harness import ROOT, NodeProcess, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -174,13 +174,18 @@ def test_starts_the_nodes_prefixes_their_logs_and_stops_them_on_ctrl_c(ros, tmp_
     proc = start_bringup(ros, profile)
     states.wait(timeout=60.0, what='joint_states of mock_robot in /sim')
     notes.wait(timeout=30.0, what='notes of bag_player')
+    # Each node's start-up line, prefixed with its name, reaches bringup's output (a loaded
+    # machine can deliver a node's first messages before that line has been copied).
+    simulating = re.compile(r'^\[mock_robot\] +\[INFO\] .*\[sim\.mock_robot\]: simulating',
+                            re.MULTILINE)
+    replaying = re.compile(r'^\[bag_player\] +\[INFO\] .*replaying 1 topic', re.MULTILINE)
+    wait_until(lambda: simulating.search(proc.output()) and replaying.search(proc.output()),
+               30.0, 'the start-up lines of mock_robot and bag_player in the output')
     code, summary, text = stopped(proc, signal.SIGINT)
     assert code == 0, text
     assert summary['ok'] and summary['stopped_by'] == 'SIGINT'
     assert summary['exit_codes'] == {'mock_robot': 0, 'bag_player': 0}
-    assert re.search(r'^\[mock_robot\] +\[INFO\] .*\[sim\.mock_robot\]: simulating', text,
-                     re.MULTILINE), text
-    assert re.search(r'^\[bag_player\] +\[INFO\] .*replaying 1 topic', text, re.MULTILINE)
+    assert simulating.search(text) and replaying.search(text), text
     pids = started_pids(text)
     assert set(pids) == {'mock_robot', 'bag_player'}
     assert all(gone(pid) for pid in pids.values())
