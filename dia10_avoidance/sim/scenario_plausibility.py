@@ -41,19 +41,57 @@ class Finding:
     message: str
 
 
-def findings(scenario: Scenario, step: float = STEP) -> list[Finding]:
-    """The plausibility findings of ``scenario`` (empty: plausible, or nobody in it)."""
+def _distances(scenario: Scenario, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """(t, d): the sample times and, per time, each person capsule's least distance to the
+    robot held at its start pose (m)."""
     from .core_objects import robot_model, start_configuration  # (imports scenario)
 
-    people = scenario.people
-    if not people.people:
-        return []
     model = robot_model(scenario)
     robot = capsules(model.shapes, model.compute(start_configuration(scenario, model),
                                                  jacobians=False))
     t = np.arange(0.0, scenario.duration + 1e-9, step)
-    d = np.array([capsule_distances(robot, people.capsules(float(ti))).min(axis=0)
+    d = np.array([capsule_distances(robot, scenario.people.capsules(float(ti))).min(axis=0)
                   for ti in t])
+    return t, d
+
+
+def _reach_closing(scenario: Scenario, t: np.ndarray, d: np.ndarray,
+                   step: float) -> dict[str, tuple[float, float]]:
+    """Per person with a reach: (the fastest closing speed on the robot while a reach rises,
+    m/s; its time, s), counted where the person is within the leave clearance."""
+    people = scenario.people
+    out = {}
+    for person in people.people:
+        name = person.motion.name
+        cols = [i for i, label in enumerate(people.labels) if label.startswith(name + '/')]
+        nearest = d[:, cols].min(axis=1)
+        closing = np.where(nearest[1:] <= scenario.metrics.leave_clearance,
+                           -np.diff(nearest) / step, 0.0)
+        rising = np.zeros(t.size - 1, dtype=bool)
+        for r in person.reaches:
+            rising |= (t[1:] >= r.start) & (t[1:] <= r.start + r.ramp)
+        if rising.any():
+            k = int(np.argmax(np.where(rising, closing, -np.inf)))
+            out[name] = (float(closing[k]), float(t[k + 1]))
+    return out
+
+
+def reach_closing_speeds(scenario: Scenario, step: float = STEP) -> dict[str, float]:
+    """Per person with a reach, the fastest speed (m/s) at which their nearest part closes on
+    the robot (at its start pose) while a reach rises: what the ``reach`` check compares
+    with ``REACH_FACTOR`` times the walking speed."""
+    if not scenario.people.people:
+        return {}
+    t, d = _distances(scenario, step)
+    return {name: v for name, (v, _) in _reach_closing(scenario, t, d, step).items()}
+
+
+def findings(scenario: Scenario, step: float = STEP) -> list[Finding]:
+    """The plausibility findings of ``scenario`` (empty: plausible, or nobody in it)."""
+    people = scenario.people
+    if not people.people:
+        return []
+    t, d = _distances(scenario, step)
     labels = people.labels
     out: list[Finding] = []
     body = np.array(['arm' not in label for label in labels])
@@ -61,23 +99,14 @@ def findings(scenario: Scenario, step: float = STEP) -> list[Finding]:
         k, j = np.unravel_index(int(np.argmin(np.where(body, d, np.inf))), d.shape)
         out.append(Finding('body', f'{labels[j]} enters the robot (by {-d[k, j]:.3f} m at '
                                    f'{t[k]:.2f} s, the robot at its start pose)'))
-    for person in people.people:
-        name = person.motion.name
-        cols = [i for i, label in enumerate(labels) if label.startswith(name + '/')]
-        nearest = d[:, cols].min(axis=1)
-        closing = np.where(nearest[1:] <= scenario.metrics.leave_clearance,
-                           -np.diff(nearest) / step, 0.0)
-        rising = np.zeros(t.size - 1, dtype=bool)
-        for r in person.reaches:
-            rising |= (t[1:] >= r.start) & (t[1:] <= r.start + r.ramp)
-        limit = REACH_FACTOR * person.motion.speed
-        if rising.any() and closing[rising].max() > limit:
-            k = int(np.argmax(np.where(rising, closing, -np.inf)))
-            out.append(Finding('reach', f'{name} closes on the robot at '
-                                        f'{closing[k]:.2f} m/s at {t[k + 1]:.2f} s while '
-                                        f'reaching, faster than {REACH_FACTOR} x the walking '
-                                        f'speed {person.motion.speed} m/s (slow the reach: '
-                                        'a longer ramp)'))
+    speeds = {p.motion.name: p.motion.speed for p in people.people}
+    for name, (fastest, at) in _reach_closing(scenario, t, d, step).items():
+        limit = REACH_FACTOR * speeds[name]
+        if fastest > limit:
+            out.append(Finding('reach', f'{name} closes on the robot at {fastest:.2f} m/s at '
+                                        f'{at:.2f} s while reaching, faster than '
+                                        f'{REACH_FACTOR} x the walking speed '
+                                        f'{speeds[name]} m/s (slow the reach: a longer ramp)'))
     near = np.flatnonzero(d.min(axis=1) <= scenario.metrics.leave_clearance)
     if near.size and t[near[-1]] > scenario.duration - GONE_BEFORE:
         out.append(Finding('gone', f'someone is within {scenario.metrics.leave_clearance} m '

@@ -87,24 +87,12 @@ def test_suite_reaches_close_no_faster_than_the_walking_speed(path):
     1.1 x the walking speed, and the slowest people (<= 0.5 m/s) are at least half as fast
     as that (the reach is not made needlessly slow)."""
     s = load_scenario(path)
-    model = robot_model(s)
-    robot = capsules(model.shapes, model.compute(start_configuration(s, model),
-                                                 jacobians=False))
-    dt = 0.01
-    t = np.arange(0.0, s.duration, dt)
-    d = np.array([capsule_distances(robot, s.people.capsules(ti)).min(axis=0) for ti in t])
+    fastest = plausibility.reach_closing_speeds(s, step=0.01)  # the loader's, a finer grid
+    assert set(fastest) == {p.motion.name for p in s.people.people}  # everyone reaches
     for person in s.people.people:
         name = person.motion.name
-        cols = [i for i, label in enumerate(s.people.labels) if label.startswith(name + '/')]
-        nearest = d[:, cols].min(axis=1)
-        closing = np.where(nearest[1:] <= s.metrics.leave_clearance,
-                           -np.diff(nearest) / dt, 0.0)
-        rising = np.zeros(t.size - 1, dtype=bool)
-        for r in person.reaches:
-            rising |= (t[1:] >= r.start) & (t[1:] <= r.start + r.ramp)
-        fastest = closing[rising].max()
-        assert fastest <= 1.1 * person.motion.speed, (name, fastest)  # as the loader checks
-        assert fastest >= 0.5 * person.motion.speed, (name, fastest)
+        assert fastest[name] <= 1.1 * person.motion.speed, (name, fastest[name])
+        assert fastest[name] >= 0.5 * person.motion.speed, (name, fastest[name])
 
 
 # variants -----------------------------------------------------------------------------------
