@@ -319,7 +319,9 @@ class ReactiveController:
             flags |= StatusFlags.AVOIDING
         monitor = None
         if self.separation is not None:
-            monitor = self.separation.monitor(frame, query, seen, t, self.limiter.u)
+            also = (None if not self.monitor_input or fields.nearest_distance is None
+                    else (fields.nearest_distance, fields.nearest_point, obstacles.time))
+            monitor = self.separation.monitor(frame, query, seen, t, self.limiter.u, also)
             if monitor.scale <= 0.0:
                 self._restart = True  # the task stops; back from the measured pose
                 return self.stop.step(t, frame, theta_c, fields, monitor, flags, reason,

@@ -47,6 +47,10 @@ class ObstacleFields:
 
     links: LinkRepulsion | None = None
     ee: EndEffectorRepulsion | None = None
+    # per query row (the sphere centres, then the tool point): the distance to the nearest
+    # obstacle point the fields see within their reach (m, inf: none) and that point (NaN)
+    nearest_distance: np.ndarray | None = None
+    nearest_point: np.ndarray | None = None
 
     @property
     def avoiding(self) -> bool:
@@ -82,15 +86,16 @@ def obstacle_fields(points: ControlPoints, frame: ControlFrame, obstacles: Obsta
     link_on, ee_on = link is not None, ee is not None
     link_p = link if link_on else LinkField(1.0, 1.0, 0.0)
     ee_p = ee if ee_on else EeField(1.0, 1.0, 1.0)
-    (sigma, clearance, active, spheres, near, eta, f_r, f_t, tool_clearance,
-     tool_points) = _fields(query, (index.centres, index.radii, index.padded), index.kd, reach,
+    (sigma, clearance, active, spheres, near, eta, f_r, f_t, tool_clearance, tool_points,
+     row_d, row_p) = _fields(query, (index.centres, index.radii, index.padded), index.kd, reach,
                             (points.radii, points.link_groups_filled),
                             (frame.world_jacobian, frame.support_mask), link_on,
                             tuple(link_p), ee_on, tuple(ee_p))
     return ObstacleFields(
         LinkRepulsion(sigma, clearance, active, spheres, near, eta, link_p) if link_on
         else None,
-        EndEffectorRepulsion(f_r, f_t, tool_clearance, tool_points) if ee_on else None)
+        EndEffectorRepulsion(f_r, f_t, tool_clearance, tool_points) if ee_on else None,
+        row_d, row_p)
 
 
 def obstacle_fields_reference(points: ControlPoints, frame: ControlFrame,
@@ -103,7 +108,9 @@ def obstacle_fields_reference(points: ControlPoints, frame: ControlFrame,
                                                      *link)
     ee_out = None if ee is None else ee_repulsion(frame.tool_position, dist[-1], near[-1],
                                                   *ee)
-    return ObstacleFields(links, ee_out)
+    rows = np.arange(dist.shape[0])
+    j = np.argmin(dist, axis=1)
+    return ObstacleFields(links, ee_out, dist[rows, j].copy(), near[rows, j].copy())
 
 
 def warm_up(points: ControlPoints, frame: ControlFrame, reach: float,
@@ -263,6 +270,13 @@ def _fields(query, index, kd, reach, body, frame, link_on, link, ee_on,
     m = query.shape[0] - 1  # spheres
     padded = index[2]
     dist, near_idx = _nearest(query, index, kd, reach)
+    row_d = np.full(m + 1, np.inf)
+    row_p = np.full((m + 1, 3), np.nan)
+    for i in range(m + 1):
+        for j in range(dist.shape[1]):
+            if dist[i, j] < row_d[i]:
+                row_d[i] = dist[i, j]
+                row_p[i] = padded[near_idx[i, j]]
     if link_on:
         sigma, clearance, active, spheres, near, eta = _link_fields(query, dist, near_idx,
                                                                     padded, body, frame, link)
@@ -276,4 +290,4 @@ def _fields(query, index, kd, reach, body, frame, link_on, link, ee_on,
     else:
         f_r, f_t, tool_clearance, tool_points = np.zeros(3), np.zeros(3), np.inf, np.empty((0, 3))
     return (sigma, clearance, active, spheres, near, eta, f_r, f_t, tool_clearance,
-            tool_points)
+            tool_points, row_d, row_p)

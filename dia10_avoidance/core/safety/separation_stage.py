@@ -75,21 +75,40 @@ class SeparationStage:
         self.points = NOTHING_MONITORED
 
     def monitor(self, frame: ControlFrame, query: np.ndarray | None,
-                obstacles: ObstacleSet | None, t: float, u_prev: np.ndarray) -> SsmOutput:
+                obstacles: ObstacleSet | None, t: float, u_prev: np.ndarray,
+                fields_nearest: tuple[np.ndarray, np.ndarray, float] | None = None
+                ) -> SsmOutput:
         """One step of the monitor (the module docstring); ``query``: the sphere centres
-        and the tool point (last row), None without obstacles."""
+        and the tool point (last row), None without obstacles.
+
+        ``fields_nearest``: when the monitor has its own input (cloud_filter's monitor
+        output), the fields' nearest obstacle point per query row (distance m, inf: none;
+        the point) and their set's capture time (s). Whatever the fields react to is
+        monitored too: a hand that has just come into view can be a group the fields count
+        (at least ``obstacles.min_points`` points of the fine cloud) while it fills fewer
+        than ``ssm.min_points`` cells of the monitor's coarser cloud; without this the
+        fields would push the arm at it for a frame or two before the monitor stops it."""
         tree = None if obstacles is None else obstacles.separation_tree
-        if tree is None or query is None:
+        if (tree is None and fields_nearest is None) or query is None:
             self.points = NOTHING_MONITORED
             return self.ssm.step(t, math.inf, 0.0, 0.0)
-        d_row, idx = tree.query(query, k=1, distance_upper_bound=self.cfg.ssm.monitor_range)
+        reach = self.cfg.ssm.monitor_range
+        d_row = np.full(query.shape[0], np.inf)
+        nearest = np.zeros_like(query)
+        if tree is not None:
+            d_row, idx = tree.query(query, k=1, distance_upper_bound=reach)
+            found = np.isfinite(d_row)
+            nearest[found] = tree.data[idx[found]]
+        if fields_nearest is not None:
+            dist, points, _ = fields_nearest
+            closer = dist < d_row
+            d_row = np.where(closer, dist, d_row)
+            nearest[closer] = points[closer]
         seen = np.isfinite(d_row)
         if not seen.any():
             self.points = NOTHING_MONITORED
             return self.ssm.step(t, math.inf, 0.0, 0.0)
         radii = self.radii
-        nearest = np.zeros_like(query)
-        nearest[seen] = tree.data[idx[seen]]
         toward = np.where(seen[:, None], nearest - query, 0.0)  # robot point -> obstacle
         length = np.where(seen, d_row, 1.0)
         normals = toward / np.maximum(length, 1e-9)[:, None]
@@ -103,9 +122,10 @@ class SeparationStage:
                                       float(gaps[-1]), nearest[spheres],
                                       nearest[-1] if seen[-1] else None)
         robot_speed = self.toward_speed(frame, u_prev)
+        capture = obstacles.time if obstacles is not None else fields_nearest[2]
         return self.ssm.step(t, separation, self.person_speed(obstacles, nearest[i],
                                                                    robot_point), robot_speed,
-                             obstacles.time)
+                             capture)
 
     def person_speed(self, obstacles: ObstacleSet | None, nearest: np.ndarray,
                      robot_point: np.ndarray) -> float | None:

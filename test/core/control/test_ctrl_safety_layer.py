@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import itertools
 
-from ctrl_sim import DT, Sim, controller
+from ctrl_sim import DT, Sim, config, controller
 import numpy as np
 import pytest
 
+from dia10_avoidance.core.control.controller import ReactiveController
 from dia10_avoidance.core.control.status import ControllerStatus, StatusFlags
 from dia10_avoidance.core.safety.ssm import SsmState, protective_separation
 
@@ -291,3 +292,28 @@ def test_evading_on_stale_obstacle_data_keeps_the_reduced_speed(robot, profile):
     assert all(o.status is ControllerStatus.EVADING for o in outs), outs[-1].status
     top = max(float(np.max(np.abs(o.u) / ctrl.limits.max_velocity)) for o in outs)
     assert 0.0 < top <= factor + 1e-9, (top, factor)
+
+
+def test_what_the_fields_react_to_is_monitored_too(robot, profile):
+    """With the monitor's own input, a hand that has just come into view can be a group the
+    fields count (obstacles.min_points points of the fine cloud) but fill fewer than
+    ssm.min_points cells of the monitor's coarse cloud. The monitor must see it at once
+    (here 0.15 m from the tool, below S_p: a protective stop in the same cycle), not leave
+    the fields to push the arm at it until the monitor's cloud fills in."""
+    q0 = np.array(profile.robot.start_configuration)
+    cfg = config(profile, **{'ssm.enabled': True, 'obstacles.min_points': 5})
+    ctrl = ReactiveController(robot, cfg, profile.robot.sphere_spacing, q0,
+                              monitor_input=True)
+    sim = Sim(ctrl)
+    tool = sim.step().frame.tool_position
+    hand = tool + np.array([0.0, -0.15, 0.0])
+    fine = hand + 0.01 * np.random.default_rng(3).uniform(-1, 1, size=(12, 3))
+    t = sim.t
+    obs = ctrl.observe(fine, t)
+    assert len(obs) == 1
+    coarse = ctrl.observe_monitor(hand[None], t)  # one 5 cm cell: noise for the monitor
+    assert coarse.separation_tree is None
+    out = ctrl.step(sim.theta, obs, t, t, coarse)
+    assert out.status is ControllerStatus.PROTECTIVE_STOP, out.status
+    assert 0.0 < out.ssm.separation <= 0.16  # a sphere surface or the tool
+    assert not out.ssm.terms.person_speed_known
