@@ -200,7 +200,7 @@ class YieldConfig:
 
 @dataclass(frozen=True)
 class PostureConfig:
-    """The null-space posture objective (core/control/posture.py, P1-P4). Off reproduces the
+    """The null-space posture objective (core/control/posture.py, P1-P6). Off reproduces the
     paper (nothing brings the redundant joints back after an evasion)."""
 
     enabled: bool = param(False, 'pull the arm in the null space toward a preferred '
@@ -213,7 +213,8 @@ class PostureConfig:
         (), 'w_i of (P1), one per controlled joint (empty: all 1; 0 leaves a joint free)',
         low=0.0, high=10.0)
     gain: float = param(0.5, 'k_q of (P1): rate toward q0', low=0.0, high=20.0, unit='1/s')
-    limit_gain: float = param(2.0, 'k_l of (P2): push off a limit per rad inside limit_margin',
+    limit_gain: float = param(5.0, 'k_l of (P2): gain of the barrier off a limit (it pushes '
+                              'k_l (m_0 - m) m_0 / m at a margin m inside limit_margin)',
                               low=0.0, high=50.0, unit='1/s')
     limit_margin: float = param(0.3, 'm_0 of (P2): the margin to a limit below which it acts',
                                 low=0.0, high=2.0, unit='rad')

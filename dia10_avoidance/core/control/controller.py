@@ -57,7 +57,7 @@ from dia10_avoidance.core.control.obstacle_fields import NO_FIELDS
 from dia10_avoidance.core.control.obstacle_intake import ObstacleIntake
 from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.control.output import ControlOutput, status_of
-from dia10_avoidance.core.control.posture import posture_objective
+from dia10_avoidance.core.control.posture import posture_objective, posture_projection
 from dia10_avoidance.core.control.pseudo_inverse import Damping
 from dia10_avoidance.core.control.reaction import ThreatLaw, threat_scale
 from dia10_avoidance.core.control.references import (
@@ -356,12 +356,13 @@ class ReactiveController:
                            box_speed)
         flags |= joint.flags
         u_null = joint.u_null
-        if self.posture is not None:  # posture.py (P1-P4), in the same null space
-            u_p = self.posture.step(theta_c, joint.solution.pinv.null_motion, fields.avoiding,
-                                    dt)
-            # a blocked joint's zeroed column is a null direction of the reduced Jacobian
-            # that still moves the tool: the posture leaves it still, as u_null does
-            u_null = u_null + np.where(joint.blocked, 0.0, u_p)
+        if self.posture is not None:  # posture.py (P1-P6), in the same null space
+            # in W' of (P5); a blocked joint's zeroed column is a null direction of the
+            # reduced Jacobian that still moves the tool: the posture leaves it still
+            project = posture_projection(frame.jacobian, joint.solution.pinv, joint.blocked,
+                                         theta_c, self.limits.lower, self.limits.upper,
+                                         self.limits.room(theta_c), self.solve.damping)
+            u_null = u_null + self.posture.step(theta_c, project, fields.avoiding, dt)
         limited = self.limiter.apply(joint.u_task, u_null, theta_c, box_speed,
                                      joint.solution.projected)
         if limited.at_limit:

@@ -24,12 +24,43 @@ def test_the_gradient_points_to_q0_and_off_the_limits(robot):
     theta = mid + 0.2
     np.testing.assert_allclose(p.gradient(theta), -0.5 * 0.2 * np.ones(robot.n))
     near_low = mid.copy()
-    near_low[2] = lo[2] + 0.1  # 0.1 rad from the lower limit: (P2) pushes up by 2 x 0.2
+    near_low[2] = lo[2] + 0.1  # 0.1 rad from the lower limit: (P2) pushes up by 2 x 0.2 x 3
     g = p.gradient(near_low)
-    assert g[2] == pytest.approx(-0.5 * (near_low[2] - mid[2]) + 2.0 * 0.2)
+    assert g[2] == pytest.approx(-0.5 * (near_low[2] - mid[2]) + 2.0 * 0.2 * 3.0)
     near_high = mid.copy()
     near_high[4] = hi[4] - 0.05
     assert p.gradient(near_high)[4] < 0.0
+
+
+def test_the_gradient_is_minus_the_derivative_of_the_potential(robot):
+    """g = -dP/dtheta by central differences, inside and outside the barrier's band."""
+    lo, hi = robot.theta_lower, robot.theta_upper
+    rng = np.random.default_rng(4)
+    p = objective(robot, 0.5 * (lo + hi) + rng.normal(0.0, 0.3, robot.n))
+    for _ in range(20):
+        theta = rng.uniform(lo + 0.01, hi - 0.01)
+        theta[:3] = lo[:3] + rng.uniform(0.02, 0.4, 3)  # some joints near their limits
+        h = 1e-6
+        numeric = np.array([(p.potential(theta + h * e) - p.potential(theta - h * e)) / (2 * h)
+                            for e in np.eye(robot.n)])
+        np.testing.assert_allclose(p.gradient(theta), -numeric, rtol=1e-5, atol=1e-6)
+
+
+def test_the_barrier_outweighs_the_pull_toward_q0_before_the_limit(robot):
+    """A pull of (P1) toward a limit as strong as that of a joint 2 rad from q0 (the other
+    joints' pulls reach a joint through the null space like this): (P1 + P2) balance more
+    than 0.1 rad from the limit with the shipped gains (k_q 0.5, k_l 5, m_0 0.3)."""
+    from dia10_avoidance.core.config.controller import PostureConfig
+
+    cfg = PostureConfig()
+    gains = PostureGains(cfg.gain, cfg.limit_gain, cfg.limit_margin, cfg.max_speed,
+                         cfg.fade_time)
+    lo, hi = robot.theta_lower, robot.theta_upper
+    p = PostureObjective(gains, lo, hi, np.ones(robot.n), lo - 2.0)
+    ms = np.linspace(0.005, 0.3, 600)
+    g = np.array([p.gradient(lo + np.full(robot.n, m))[0] for m in ms])
+    balance = ms[np.argmax(g < 0.0)]  # below it the barrier wins (pushes up, g > 0)
+    assert 0.1 < balance < 0.3, balance
 
 
 def test_the_motion_is_in_the_null_space_and_descends_the_potential(robot, profile):
@@ -112,3 +143,47 @@ def test_closed_loop_a_displaced_posture_comes_back_with_the_tool_held(robot, pr
     assert back < 0.1 * moved  # come back (e-fold 2 s at k_q = 0.5 1/s)
     assert stays > 0.8 * moved_off  # nothing else brings it back
     assert e_p < 1e-3
+
+
+def test_the_direction_rule_frees_a_joint_moving_off_its_limit():
+    """(P5): W'_ii = 1 where g moves joint i away from its nearer limit, W_ii elsewhere."""
+    from dia10_avoidance.core.control.posture import direction_weights
+
+    lower, upper = np.full(3, -1.0), np.full(3, 1.0)
+    theta = np.array([0.95, -0.95, 0.9])  # near the upper, the lower, the upper limit
+    weights = np.array([50.0, 50.0, 20.0])
+    g = np.array([-1.0, -1.0, 0.5])  # off the upper; toward the lower; toward the upper
+    np.testing.assert_array_equal(direction_weights(weights, g, theta, lower, upper),
+                                  [1.0, 50.0, 20.0])
+
+
+def test_a_joint_the_posture_would_push_into_a_limit_is_held(robot, profile):
+    """(P6): where the null-space projection of g moves a joint toward a limit with less
+    than HOLD_ROOM of room, that joint is held still and u_P is the projection with it
+    out: the tool still does not move and the potential still descends."""
+    from dia10_avoidance.core.control.posture import HOLD_ROOM, posture_projection
+    from dia10_avoidance.core.control.pseudo_inverse import Damping
+
+    theta = np.array(profile.robot.start_configuration)
+    q = robot.with_controlled(robot.neutral(), theta) if theta.shape != (robot.nq,) else theta
+    theta_c = robot.controlled(q)
+    jac = robot.compute(q).jacobian
+    weights = np.ones(robot.n)
+    pinv = weighted_pseudo_inverse(jac, weights, 1e-3, 0.0)
+    rng = np.random.default_rng(2)
+    blocked = np.zeros(robot.n, dtype=bool)
+    held_once = False
+    for _ in range(50):
+        g = rng.normal(0.0, 1.0, robot.n)
+        free = pinv.null_motion(g)
+        k = int(np.argmax(np.abs(free)))
+        up, down = np.full(robot.n, 1.0), np.full(robot.n, 1.0)
+        (up if free[k] > 0 else down)[k] = 0.5 * HOLD_ROOM  # that limit is near
+        project = posture_projection(jac, pinv, blocked, theta_c, robot.theta_lower,
+                                     robot.theta_upper, (up, down), Damping(1e-3, 0.0))
+        u = project(g)
+        assert u[k] == 0.0
+        assert np.linalg.norm(jac @ u) < 1e-8
+        assert float(g @ u) >= -1e-12
+        held_once |= bool(np.abs(u).max() > 1e-6)
+    assert held_once  # and the others still move
