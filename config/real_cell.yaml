@@ -66,6 +66,9 @@ controller:
     ee_yield:                    # give way by centimetres, not f_r/K_p = 5 mm (core/control/yielding.py)
       enabled: true
       links: true                # and for the arm's links, not only the tool (Y3)
+      proportional: true         # in proportion to the threat, still for a still person (T1-T3)
+    posture:                     # back toward the start posture and off the joint limits in the
+      enabled: true              # null space, faded out near people (docs/controller.md, P1-P6)
     obstacles:                   # a point group this small is a flying pixel: the yielding
       min_points: 5              # reference must not follow it (ssm.min_points likewise)
     escape:                      # turn the reaction away from a fast person's path

@@ -28,6 +28,13 @@ joint-limit margins, peak joint speeds, time to finish the task); ``dia10-scenar
 feeds it a series recorded from the live nodes. The core objects are built as the nodes
 build them (:mod:`.core_objects`).
 
+With ``metrics.finish_overrun`` > 0 (dia10-eval sets it) a run whose task has an end and
+has not finished by the scenario's duration goes on, with everyone at least
+``metrics.leave_clearance`` from the robot, until the task has finished (the reference at
+its final target and the errors settled for ``metrics.finish_hold``) or the overrun is
+spent, so the finish time is measured rather than cut off; ``overrun_s`` says how far the
+run went past the duration.
+
 Everything but the wall-clock figures in ``performance`` is a function of the scenario
 file: the same scenario twice gives identical results.
 """
@@ -135,6 +142,32 @@ class _FramesInFlight:
 
 
 # the runner ---------------------------------------------------------------------------------
+
+class _FinishWatch:
+    """Whether a task with an end has finished by the newest recorded cycle: the reference
+    rests at the final target and the errors have stayed under the settle thresholds for
+    ``metrics.finish_hold`` (the run's overrun ends there)."""
+
+    def __init__(self, target: np.ndarray, metrics: Any, dt: float) -> None:
+        self.target = np.asarray(target, dtype=float)
+        self.metrics = metrics
+        self.needed = max(1, round(metrics.finish_hold / dt))
+        self.count = 0
+        self.active = bool(np.isfinite(self.target).all())
+
+    def note(self, series: Series, k: int) -> None:
+        if not self.active:
+            return
+        m = self.metrics
+        at_target = float(np.linalg.norm(series.p_d[k] - self.target)) <= 1e-6
+        settled = (float(np.linalg.norm(series.e_p[k])) <= m.settle_position
+                   and float(series.e_o[k]) <= m.settle_orientation)
+        self.count = self.count + 1 if at_target and settled else 0
+
+    @property
+    def done(self) -> bool:
+        return self.active and self.count >= self.needed
+
 
 class ScenarioRunner:
     """Steps one scenario in simulated time (see the module docstring)."""
@@ -264,15 +297,19 @@ class ScenarioRunner:
         sc = self.scenario
         model, ctrl, drive = self.model, self.ctrl, self.drive
         dt = self.period
+        target, _ = self._final_target()
+        overrun = sc.metrics.finish_overrun if np.isfinite(target).all() else 0.0
         steps = math.floor(sc.duration / dt + _EPS) + 1
-        series = Series.empty(steps, model.n)
+        limit = math.floor((sc.duration + overrun) / dt + _EPS) + 1
+        series = Series.empty(limit, model.n)
+        finish = _FinishWatch(target, sc.metrics, dt)
         frames = _FramesInFlight(sorted((float(t_c), i) for i, c in enumerate(self.cameras)
-                                        for t_c in c.frame_times(sc.duration))
+                                        for t_c in c.frame_times(sc.duration + overrun))
                                  if self.perceive else [])
         obstacles: ObstacleSet | None = None
         monitor: ObstacleSet | None = None
         shapes = model.shapes
-        evaluated = np.zeros(steps, dtype=bool)
+        evaluated = np.zeros(limit, dtype=bool)
         last_clearance = -math.inf
         stop = StopWatch()
         ages: list[float] = []  # capture to the first command that uses it, s
@@ -282,7 +319,12 @@ class ScenarioRunner:
                 arrival = t_c + sc.latency(self.cameras[i])
                 return arrival, worker.submit(self._perceive, i, t_c, self.q.copy())
 
-            for k in range(steps):
+            ran = limit
+            for k in range(limit):
+                # the overrun: on until the task has finished, while nobody is near
+                if k >= steps and (finish.done or last_clearance < sc.metrics.leave_clearance):
+                    ran = k
+                    break
                 t = k * dt
                 # 1. cameras whose capture time has come see the robot as it is now
                 frames.submit_due(t, submit)
@@ -299,9 +341,10 @@ class ScenarioRunner:
                 out = ctrl.step(theta, obstacles, t, t, monitor)
                 # 4. record
                 record_cycle(series, k, t, theta, drive.velocity, out)
+                finish.note(series, k)
                 # The true clearance at every step while it is below CLOSE, else every
                 # SPARSE steps (in SPARSE * dt = 20 ms nothing in the cell moves CLOSE).
-                if last_clearance < CLOSE or k % SPARSE == 0 or k == steps - 1:
+                if last_clearance < CLOSE or k % SPARSE == 0 or k == limit - 1:
                     state = model.compute(self.q, jacobians=False)
                     if out.frame is None:
                         series.p[k] = state.tool_position
@@ -318,9 +361,12 @@ class ScenarioRunner:
                     stop.note(approach_speed(before, after, self.people.capsules(t), dt),
                               out.ssm.stopped_for)
             frames.finish()
+        if ran < limit:
+            series, evaluated = series.truncate(ran), evaluated[:ran]
         fill_skipped(series, evaluated)
         wall = time.perf_counter() - wall0
         summary = summarise(series, sc, model, self._final_target())
+        summary['overrun_s'] = max(float(series.t[-1]) - sc.duration, 0.0)
         summary.update(task_figures(series, sc, model))
         summary['on_task_fraction'] = on_task_fraction(series, sc)
         summary['visibility'] = approach_visibility(
@@ -331,9 +377,10 @@ class ScenarioRunner:
             **stop.summary(dt, sc.section('controller').ssm.stop_time),
             **contact_split(series, dt)}
         summary['performance'] = {
-            'wall_s': wall, 'real_time_factor': sc.duration / wall if wall > 0 else math.inf,
+            'wall_s': wall,
+            'real_time_factor': float(series.t[-1]) / wall if wall > 0 else math.inf,
             'perception_s': frames.perception_s, 'waited_for_perception_s': frames.waited_s,
-            'control_steps': steps}
+            'control_steps': len(series)}
         return RunResult(json_clean(summary), series, dict(self.logs))
 
     def _pipeline_summary(self) -> dict[str, Any]:

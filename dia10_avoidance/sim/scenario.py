@@ -92,6 +92,16 @@ class MetricsDescription:
     leave_clearance: float = param(
         0.6, 'the people have left once the true clearance stays above this (the range of '
         'influence eta_lim = rho)', low=0.0, low_open=True, high=10.0, unit='m')
+    finish_overrun: float = param(
+        0.0, 'a task with an end (a goal, way-points without a loop) that has not finished '
+        'by the duration, with nobody within leave_clearance of the robot: the run goes on, '
+        'the people where their paths left them, until it has (settled for finish_hold) or '
+        'for at most this long; 0: the run ends at the duration (dia10-eval sets 20 s)',
+        low=0.0, high=600.0, unit='s')
+    finish_hold: float = param(
+        0.5, 'the overrun ends once the reference rests at the final target and the errors '
+        'have stayed under settle_position and settle_orientation this long', low=0.0,
+        low_open=True, high=10.0, unit='s')
 
 
 # the scenario -----------------------------------------------------------------------------

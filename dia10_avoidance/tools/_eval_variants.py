@@ -39,6 +39,9 @@ VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {
                           'obstacles.min_points': 5, 'ssm.evade_in_stop': True,
                           **TASK_KEEPING}),
 }
+# The finish time is measured, not cut off: a run whose task has not finished by the scenario's
+# duration, with everyone gone, goes on for up to this long (s; metrics.finish_overrun).
+FINISH_OVERRUN = 20.0
 # What each variant sets in the cloud_filter section (core/config/perception.py): occlusion
 # shadows (core/perception/occlusion.py, docs/perception.md) for paper_escape, in the scenarios
 # with one camera (cloud_filter allows them only with one). Not for full: with speed and
@@ -108,8 +111,13 @@ def apply_variant(scenario: Scenario, name: str, duration: float | None = None,
         overrides['cloud_filter'] = {**dict(overrides.get('cloud_filter') or {}),
                                      **PERCEPTION[name]}
     changes: dict[str, Any] = {'avoidance': avoidance, 'overrides': overrides}
-    if duration is not None:
+    metrics = dict(scenario.document.get('metrics') or {})
+    if duration is not None:  # a quick check: the run ends at that duration
         changes['duration'] = duration
+        metrics['finish_overrun'] = 0.0
+    else:
+        metrics.setdefault('finish_overrun', FINISH_OVERRUN)
+    changes['metrics'] = metrics
     return scenario.variant(**changes)
 
 

@@ -187,3 +187,29 @@ def test_the_stop_figures_tell_braking_from_after_it():
     assert out['duration_s'] == pytest.approx(0.5)
     assert out['max_approach_speed_m_s'] == 0.09
     assert out['max_approach_speed_after_stop_time_m_s'] == 0.004
+
+
+def test_the_overrun_measures_a_finish_after_the_duration():
+    """A goal 0.2 m away cannot be reached in 0.3 s: without an overrun the run ends at the
+    duration unfinished; with one it goes on until the tool has settled at the goal for
+    finish_hold and reports the finish and how far it ran past the duration. Someone still
+    near the robot at the duration ends the run there, overrun or not."""
+    base = load_scenario(SHORT)
+    doc = dict(base.document)
+    far = {'mode': 'regulation', 'position': [0.816, 0.456, 1.337],
+           'orientation': [0.0, 0.0, 0.0, 1.0]}
+    empty = scenario_from_dict({**doc, 'people': [], 'task': far, 'duration': 0.3},
+                               base.source)
+    cut = run_scenario(empty).summary
+    assert not cut['task']['finished'] and cut['overrun_s'] == 0.0
+    hold = {'finish_overrun': 10.0, 'finish_hold': 0.2}
+    over = run_scenario(empty.variant(metrics=hold)).summary
+    assert over['task']['finished'], over['task']
+    finish = over['task']['finish_time_s']
+    assert finish > 0.3
+    assert over['overrun_s'] == pytest.approx(finish + 0.2 - 0.3, abs=0.01)
+    assert over['performance']['control_steps'] < (0.3 + 10.0) / 0.002
+    near = scenario_from_dict({**doc, 'task': far, 'duration': 0.3, 'metrics': hold},
+                              base.source)
+    stays = run_scenario(near).summary  # the operator stands by the arm for 30 s
+    assert stays['overrun_s'] == 0.0 and not stays['task']['finished']
