@@ -30,7 +30,7 @@ class StopWatch:
                     (v for v, since in self.speeds if since > stop_time + 1e-9), default=0.0)}
 
 
-AT_REST = 1e-3  # rad/s: an arm with every joint slower than this is at rest
+AT_REST = 0.01  # rad/s: an arm with every joint slower than this is at rest (dia10-eval too)
 
 
 def contact_split(series: Series, dt: float) -> dict[str, float]:

@@ -70,7 +70,6 @@ from ._eval_variants import TUNING, VARIANT_NAMES, apply_variant, approach_speed
 
 SUITE = 'package://dia10_avoidance/scenarios/suite'
 NOMINAL = 'nominal'  # the job that runs a scenario's task without people
-MOVING = 0.01  # rad/s: a contact counts as 'while moving' when a joint is faster than this
 SERIES_STEP = 10  # every 10th control step (20 ms) of the series is kept for the figures
 
 
@@ -152,6 +151,7 @@ def run_one(source: str, variant: str, duration: float | None = None,
     thinned series for the figures. A process-pool task: arguments and result pickle."""
     import numpy as np
 
+    from ..sim.run_records import AT_REST
     from ..sim.runner import run_nominal, run_scenario
 
     base = load_scenario(source)
@@ -164,7 +164,7 @@ def run_one(source: str, variant: str, duration: float | None = None,
     ep = np.linalg.norm(s.e_p, axis=1)
     row = row_from_summary(result.summary, variant, Path(source).stem, approach_speed(base))
     hit = np.isfinite(s.clearance) & (s.clearance <= 0.0)
-    moving = np.nanmax(np.abs(s.velocity), axis=1) > MOVING
+    moving = np.nanmax(np.abs(s.velocity), axis=1) > AT_REST  # the runner's at-rest speed
     dt = float(np.median(np.diff(s.t))) if len(s.t) > 1 else 0.0
     row['contact_moving_s'] = float(np.count_nonzero(hit & moving) * dt)
     thin = slice(None, None, SERIES_STEP)
