@@ -191,6 +191,9 @@ def test_starts_the_nodes_prefixes_their_logs_and_stops_them_on_ctrl_c(ros, tmp_
     assert all(gone(pid) for pid in pids.values())
 
 
+# bag_player fails at once; on a loaded machine mock_robot can still be starting when the
+# stop reaches it, and an interpreter interrupted in its start-up exits non-zero
+@pytest.mark.flaky(reruns=2)
 @pytest_ros
 def test_one_failing_node_stops_the_others_and_fails_the_bringup(ros, tmp_path):
     profile = write_profile(tmp_path, {

@@ -57,6 +57,7 @@ def tool(tag: str, *args: str) -> subprocess.Popen:
                             stderr=subprocess.STDOUT, text=True)
 
 
+SLEEPER = 'import time\nprint("ready", flush=True)\ntime.sleep(60)\n'
 STUBBORN = 'import signal, time\nfor s in (signal.SIGINT, signal.SIGTERM):\n' \
            '    signal.signal(s, signal.SIG_IGN)\nprint("ready", flush=True)\ntime.sleep(60)\n'
 
@@ -66,9 +67,14 @@ def test_an_exception_in_the_block_ends_every_process_even_a_stubborn_one(monkey
     monkeypatch.setenv(TAG, tag)
     said = []
     with pytest.raises(RuntimeError, match='boom'), ProcessGroup(0.5, said.append) as group:
-        group.start('sleeper', [sys.executable, '-c', 'import time; time.sleep(60)'])
+        # both wait to be running before the exception: a SIGINT that lands while an
+        # interpreter is still starting (on a loaded machine, for more than the 0.5 s grace)
+        # is not yet a KeyboardInterrupt
+        sleeper = group.start('sleeper', [sys.executable, '-c', SLEEPER],
+                              stdout=subprocess.PIPE)
         stubborn = group.start('stubborn', [sys.executable, '-c', STUBBORN],
                                stdout=subprocess.PIPE)
+        assert sleeper.stdout.readline().strip() == b'ready'
         assert stubborn.stdout.readline().strip() == b'ready'
         assert len(tagged(tag)) == 2
         raise RuntimeError('boom')
