@@ -164,6 +164,7 @@ class Bringup:
         self.restarts: dict[str, int] = {}  # node name -> times started again
         self.deaf: dict[str, int] = {}  # node name -> exits of a restart that came up deaf
         self.dead: list[Child] = []  # processes that died and were replaced
+        self.interrupted: set[str] = set()  # nodes still running when the stop began
         self._wake = threading.Event()
 
     def say(self, text: str) -> None:
@@ -233,6 +234,8 @@ class Bringup:
         self.say(f'started {child.name} again (pid {self.children[k].proc.pid})')
 
     def _stop_all(self) -> None:
+        # the nodes this stop interrupts: their exit is its doing, not their failure
+        self.interrupted = {c.name for c in self.children if c.poll() is None}
         self.group.stop(self.stop_reason or 'shutdown')
         for child in self.children:
             child.finish_output()
@@ -245,7 +248,12 @@ class Bringup:
 
     def _report(self) -> int:
         results = {c.name: c.proc.returncode for c in self.children}
-        failed = {n: c for n, c in results.items() if c != 0}
+        # A node the stop interrupted that ends on the SIGINT itself (as one still importing,
+        # before its SIGINT handling is in place, does) was stopped, not failed; its exit
+        # code is reported all the same. One that needed SIGTERM or SIGKILL, or exited with
+        # a code of its own, failed.
+        failed = {n: c for n, c in results.items()
+                  if c != 0 and not (n in self.interrupted and c == -signal.SIGINT)}
         for name, code in results.items():
             self.say(f'{name}: exit code {code}'
                      + (f' (signal {signal.Signals(-code).name})' if code and code < 0 else ''))

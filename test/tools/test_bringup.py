@@ -191,9 +191,6 @@ def test_starts_the_nodes_prefixes_their_logs_and_stops_them_on_ctrl_c(ros, tmp_
     assert all(gone(pid) for pid in pids.values())
 
 
-# bag_player fails at once; on a loaded machine mock_robot can still be starting when the
-# stop reaches it, and an interpreter interrupted in its start-up exits non-zero
-@pytest.mark.flaky(reruns=2)
 @pytest_ros
 def test_one_failing_node_stops_the_others_and_fails_the_bringup(ros, tmp_path):
     profile = write_profile(tmp_path, {
@@ -205,7 +202,9 @@ def test_one_failing_node_stops_the_others_and_fails_the_bringup(ros, tmp_path):
     summary = json.loads(text.strip().splitlines()[-1])
     assert summary['failed'] == ['bag_player'] and not summary['ok']
     assert summary['stopped_by'] == 'bag_player exited with code 2'
-    assert summary['exit_codes']['mock_robot'] == 0  # stopped cleanly
+    # stopped cleanly, or (bag_player fails at once) interrupted while still importing,
+    # which ends on the SIGINT itself: stopped by bringup, not failed
+    assert summary['exit_codes']['mock_robot'] in (0, -signal.SIGINT)
     assert '[bringup] FAILED: bag_player (2)' in text
     assert re.search(r'^\[bag_player\] +\[FATAL\] configuration error', text, re.MULTILINE)
     assert all(gone(pid) for pid in started_pids(text).values())
