@@ -57,7 +57,10 @@ def tool(tag: str, *args: str) -> subprocess.Popen:
                             stderr=subprocess.STDOUT, text=True)
 
 
-SLEEPER = 'import time\nprint("ready", flush=True)\ntime.sleep(60)\n'
+# A background job of a non-interactive shell starts with SIGINT ignored, and Python then
+# keeps it ignored: the sleeper asks for the default handling, as a node's rclpy does.
+SLEEPER = ('import signal, time\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n'
+           'print("ready", flush=True)\ntime.sleep(60)\n')
 STUBBORN = 'import signal, time\nfor s in (signal.SIGINT, signal.SIGTERM):\n' \
            '    signal.signal(s, signal.SIG_IGN)\nprint("ready", flush=True)\ntime.sleep(60)\n'
 
