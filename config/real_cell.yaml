@@ -69,6 +69,13 @@ controller:
       proportional: true         # in proportion to the threat, still for a still person (T1-T3)
     posture:                     # back toward the start posture and off the joint limits in the
       enabled: true              # null space, faded out near people (docs/controller.md, P1-P6)
+    unseen:                      # the yield and the escape move nothing out of the Kinect's view
+      enabled: true              # (docs/controller.md, U1-U3); keep in step with depth_ingest:
+      camera_positions: [2.25, 0.0, 0.96]                            # its camera_position,
+      camera_rpys: [-1.5707963267948966, 0.0, 1.5707963267948966]    # camera_rpy,
+      camera_intrinsics: [640, 480, 525.0, 525.0, 319.5, 239.5]      # camera_info (Kinect v1)
+      min_range: 0.8             # m, as depth_ingest
+      max_range: 4.0
     obstacles:                   # a point group this small is a flying pixel: the yielding
       min_points: 5              # reference must not follow it (ssm.min_points likewise)
     escape:                      # turn the reaction away from a fast person's path

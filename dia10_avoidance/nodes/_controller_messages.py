@@ -17,6 +17,7 @@ from dia10_avoidance.core.control.controller import ControlOutput
 from dia10_avoidance.core.control.loop_timing import loop_timing
 from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.control.status import ControllerStatus, flag_names
+from dia10_avoidance.core.perception.seen_volume import SeenVolume, frustum_edges
 
 LEVEL = {
     ControllerStatus.NORMAL: DiagnosticStatus.OK,
@@ -97,10 +98,20 @@ def cycle_values(out: ControlOutput | None, values: dict[str, object]) -> tuple[
 
 
 def control_markers(out: ControlOutput, radii: np.ndarray, base_frame: str, stamp: Time,
-                    pause: Callable[[], None]) -> MarkerArray:
+                    pause: Callable[[], None], seen: SeenVolume | None = None) -> MarkerArray:
     """Control spheres, nearest-obstacle vectors, the repulsive velocity and the reference
-    point of one cycle; ``pause`` is called between the pieces of the work."""
+    point of one cycle, and the edges of the cameras' seen volume that the yield and the
+    escape keep the arm in (``seen``, with ``unseen.enabled``); ``pause`` is called between
+    the pieces of the work."""
     markers = MarkerArray()
+    if seen is not None:
+        frusta = Marker(ns='seen_volume', id=0, type=Marker.LINE_LIST, action=Marker.ADD)
+        frusta.scale.x = 0.004
+        frusta.color = ColorRGBA(r=0.6, g=0.6, b=0.6, a=0.8)
+        for f in seen.frusta:
+            for a, b in frustum_edges(f):
+                frusta.points += [to_point(a), to_point(b)]
+        markers.markers.append(frusta)
     # One SPHERE_LIST per sphere radius (a list has one scale).
     for marker_id, r in enumerate(np.unique(radii)):
         m = Marker(ns='control_spheres', id=marker_id, type=Marker.SPHERE_LIST,

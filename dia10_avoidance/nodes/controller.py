@@ -51,6 +51,7 @@ from visualization_msgs.msg import MarkerArray
 
 from dia10_avoidance.core.config.controller import ControllerConfig
 from dia10_avoidance.core.config.ranges import check_node_profile, monitor_input, params_files
+from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.control.controller import ControlOutput, ReactiveController
 from dia10_avoidance.core.control.inputs import capture_time
 from dia10_avoidance.core.control.obstacles import ObstacleSet
@@ -95,6 +96,10 @@ class Controller(Node):
         robot_cfg, cfg = declare_config(self, ControllerConfig)
         # its ranges against cloud_filter's in the same profile (core/config/ranges.py)
         check_node_profile(params_files(sys.argv), 'controller', cfg)
+        if cfg.unseen.enabled and not cfg.unseen.camera_positions:
+            raise ConfigError('unseen.camera_positions', [],
+                              'at least one camera (x y z, with camera_rpys and '
+                              'camera_intrinsics) when unseen.enabled')
         self.cfg: ControllerConfig = cfg
         self.base_frame = robot_cfg.base_frame
         model = load_robot(robot_cfg)
@@ -379,8 +384,10 @@ class Controller(Node):
             return
         self._yield_until = time.monotonic() + _YIELD_BUDGET
         self._yield_to_loop()
+        guard = self.ctrl.unseen
         markers = control_markers(out, self.ctrl.points.radii, self.base_frame,
-                                  self.get_clock().now().to_msg(), self._yield_to_loop)
+                                  self.get_clock().now().to_msg(), self._yield_to_loop,
+                                  None if guard is None else guard.volume)
         self._yield_to_loop()
         self.marker_pub.publish(markers)
 

@@ -57,7 +57,7 @@ from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matr
 from dia10_avoidance.core.perception.cloud_fusion import CloudFusion
 from dia10_avoidance.core.perception.depth_projection import depth_image
 from dia10_avoidance.core.perception.occlusion import filter_with_shadows
-from dia10_avoidance.core.perception.seen_volume import Frustum
+from dia10_avoidance.core.perception.seen_volume import Frustum, SeenVolume
 
 from .clearance import approach_speed, capsule_distances
 from .core_objects import (
@@ -210,6 +210,8 @@ class ScenarioRunner:
         self.logs = {c.name: CameraLog() for c in self.cameras}
         self.frusta = [Frustum(c.model, c.extrinsics, c.noise.min_range, c.noise.max_range)
                        for c in self.cameras]
+        if scenario.section('controller').unseen.enabled:  # the scenario's own cameras
+            self.ctrl.set_seen_volume(SeenVolume.of(self.frusta))
         # per frame: (capture time, camera index, each person capsule's visibility share,
         # each person capsule's true clearance to the robot)
         self.visibility: list[tuple[float, int, np.ndarray, np.ndarray]] = []

@@ -58,8 +58,14 @@ class CloudFeed:
         self.timer.cancel()
 
 
+KINECT_SEEN = {'unseen.enabled': True, 'unseen.camera_positions': [2.25, 0.0, 0.96],
+               'unseen.camera_rpys': [-np.pi / 2, 0.0, np.pi / 2],
+               'unseen.camera_intrinsics': [640.0, 480.0, 525.0, 525.0, 319.5, 239.5]}
+
+
 def test_controller_and_mock_robot_reach_p0_hold_it_and_follow_a_new_goal(ros, robot):
-    profile = ros.profile({'mock_robot': {'initial_positions': OFFSET_START}})
+    profile = ros.profile({'mock_robot': {'initial_positions': OFFSET_START},
+                           'controller': KINECT_SEEN})
     states = ros.subscribe(JointState, 'joint_states')
     status = ros.subscribe(Int8, 'controller/status')
     markers = ros.subscribe(MarkerArray, 'controller/markers')
@@ -95,6 +101,11 @@ def test_controller_and_mock_robot_reach_p0_hold_it_and_follow_a_new_goal(ros, r
                      timeout=10.0, what='markers')
     spheres = len(ControlPoints(robot, load_profile(ros.profile({})).robot.sphere_spacing))
     assert sum(len(k.points) for k in m.markers if k.ns == 'control_spheres') == spheres
+    # the seen volume the yield keeps the arm in: the Kinect's 12 frustum edges
+    seen = [k for k in m.markers if k.ns == 'seen_volume']
+    assert len(seen) == 1 and len(seen[0].points) == 24
+    ends = np.array([[p.x, p.y, p.z] for p in seen[0].points])
+    assert np.min(np.linalg.norm(ends - [2.25, 0.0, 0.96], axis=1)) > 0.79  # from 0.8 m
     d = diags.wait(lambda a: any(s.name == 'controller: control loop' for s in a.status)
                    and any(v.key == 'loop.period_p99_ms' for s in a.status for v in s.values),
                    timeout=10.0, what='controller diagnostics')

@@ -225,6 +225,45 @@ class PostureConfig:
 
 
 @dataclass(frozen=True)
+class UnseenConfig:
+    """Keeping the yield and the escape out of space no camera sees
+    (core/control/unseen_space.py; the cameras as depth_ingest has them)."""
+
+    enabled: bool = param(False, "the yielding offset and the escape's turn of f_r move no "
+                          "control point out of the cameras' seen volume")
+    camera_positions: tuple[float, ...] = param(
+        (), "x y z of each camera's optical frame in the base frame, 3 values per camera "
+        '(as depth_ingest.camera_position)', low=-100.0, high=100.0, unit='m')
+    camera_rpys: tuple[float, ...] = param(
+        (), "roll pitch yaw of each camera's optical frame, 3 values per camera (as "
+        'depth_ingest.camera_rpy)', low=-7.0, high=7.0, unit='rad')
+    camera_intrinsics: tuple[float, ...] = param(
+        (), 'width height fx fy cx cy of each camera, 6 values per camera (as its '
+        'camera_info)', low=0.0, high=1e5, unit='px')
+    min_range: float = param(0.8, "the cameras' least depth", low=0.0, high=20.0, unit='m')
+    max_range: float = param(4.0, "the cameras' greatest depth", low=0.1, high=50.0, unit='m')
+    margin: float = param(0.15, "control points closer than this to the seen volume's "
+                          'boundary are guarded', low=0.0, low_open=True, high=2.0, unit='m')
+    horizon: float = param(0.5, 'a guarded point may approach the boundary at most at its '
+                           'distance over this time', low=0.01, high=10.0, unit='s')
+
+    def validate(self) -> None:
+        n = len(self.camera_positions) // 3
+        if len(self.camera_positions) % 3:
+            raise ConfigError('camera_positions', list(self.camera_positions),
+                              'x, y, z triples (a multiple of 3 values)')
+        if len(self.camera_rpys) != 3 * n:
+            raise ConfigError('camera_rpys', list(self.camera_rpys),
+                              f'3 values per camera ({3 * n} for {n} cameras)')
+        if len(self.camera_intrinsics) != 6 * n:
+            raise ConfigError('camera_intrinsics', list(self.camera_intrinsics),
+                              f'width height fx fy cx cy per camera ({6 * n} values)')
+        if self.min_range >= self.max_range:
+            raise ConfigError('min_range', self.min_range,
+                              f'less than max_range ({self.max_range} m)')
+
+
+@dataclass(frozen=True)
 class ControllerEscapeConfig(EscapeConfig):
     """The escape law of docs/escape_and_ssm.md inside the controller: off reproduces the
     paper (eq. 21 acts unchanged)."""
@@ -315,6 +354,7 @@ class ControllerConfig:
     topics: TopicsConfig = section(TopicsConfig, 'topic names')  # noqa: RUF009
     ee_yield: YieldConfig = section(YieldConfig, 'yielding reference')  # noqa: RUF009
     posture: PostureConfig = section(PostureConfig, 'null-space posture')  # noqa: RUF009
+    unseen: UnseenConfig = section(UnseenConfig, 'unseen space')  # noqa: RUF009
     tracking: TrackerConfig = section(TrackerConfig, 'obstacle velocities')  # noqa: RUF009
     escape: ControllerEscapeConfig = section(  # noqa: RUF009
         ControllerEscapeConfig, 'escape from fast obstacles')

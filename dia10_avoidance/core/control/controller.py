@@ -68,11 +68,13 @@ from dia10_avoidance.core.control.references import (
 )
 from dia10_avoidance.core.control.status import StatusFlags
 from dia10_avoidance.core.control.task_return import TaskReturn
+from dia10_avoidance.core.control.unseen_space import UnseenGuard, seen_volume_of
 from dia10_avoidance.core.control.weighted_solve import WeightedSolve
 from dia10_avoidance.core.control.yielding import YieldDrive, YieldingOffset, YieldingStage
 from dia10_avoidance.core.model.control_points import ControlFrame, ControlPoints
 from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matrix
 from dia10_avoidance.core.model.reach import unreachable
+from dia10_avoidance.core.perception.seen_volume import SeenVolume
 from dia10_avoidance.core.safety.escape_stage import EscapeStage
 from dia10_avoidance.core.safety.separation_stage import SeparationStage
 from dia10_avoidance.core.safety.stop_stage import StopStage
@@ -158,6 +160,9 @@ class ReactiveController:
         self.stop = (StopStage(cfg, self.separation, self.limiter, self.limits, self.period)
                      if self.separation is not None else None)
         self.posture = posture_objective(cfg.posture, robot, self.n)
+        self.unseen: UnseenGuard | None = None  # unseen_space.py (U1-U2)
+        if cfg.unseen.enabled and cfg.unseen.camera_positions:
+            self.set_seen_volume(seen_volume_of(cfg.unseen))
         self.intake = ObstacleIntake(cfg, self.tracker, self.separation is not None,
                                      self.monitor_input)
         self._t_prev: float | None = None
@@ -168,6 +173,13 @@ class ReactiveController:
         self._tracking_error = 0.0  # ||e_p|| of the last cycle, m
         self._measured: tuple[np.ndarray, np.ndarray] | None = None  # last tool pose
         warm_up(self)  # every kernel the loop calls, compiled or loaded here, never in it
+
+    def set_seen_volume(self, volume: SeenVolume) -> None:
+        """The cameras' seen volume that the yield and the escape keep the arm inside
+        (unseen_space.py); the scenario runner sets its scenario's cameras here."""
+        u = self.cfg.unseen
+        self.unseen = UnseenGuard(volume, self.points.radii, u.margin, u.horizon,
+                                  self.cfg.singularity.damping)
 
     @property
     def ssm(self):
@@ -337,12 +349,18 @@ class ReactiveController:
         escaped = None
         if self.escape is not None:
             step = self.escape.step(f_r, seen, frame.tool_position, t)
-            f_r, escaped = step.f_r, step.result
+            turned, escaped = step.f_r, step.result
+            if self.unseen is not None and f_r is not None and turned is not None:
+                # the escape's turn of f_r moves nothing out of the seen volume (U1-U2)
+                turned = f_r + self.unseen.limit(frame, turned - f_r)
+            f_r = turned
             if step.escaping:
                 flags |= StatusFlags.ESCAPING
         offset = (None if self.yielding is None
                   else self.yielding.step(f_r, fields.links, frame, theta_c, dt,
-                                          threat_scale(self.threat, fields, frame, seen)))
+                                          threat_scale(self.threat, fields, frame, seen),
+                                          None if self.unseen is None
+                                          else lambda w: self.unseen.limit(frame, w)))
         law = cartesian_law(ref, frame, f_r, offset, speed, cfg)
         self._tracking_error = math.sqrt(float(np.dot(law.position_error,
                                                       law.position_error)))  # ||e_p||

@@ -194,15 +194,20 @@ class YieldingStage:
         self.offset.reset()
 
     def step(self, f_r: np.ndarray | None, links: LinkRepulsion | None, frame: ControlFrame,
-             theta: np.ndarray, dt: float, threat: float = 1.0) -> YieldStep:
+             theta: np.ndarray, dt: float, threat: float = 1.0,
+             limit: Callable[[np.ndarray], np.ndarray] | None = None) -> YieldStep:
         """Advance (Y1) with the push f_r (+ v_L of Y3) scaled by ``threat`` (tau of
-        reaction.py, T3; 1: the whole push)."""
+        reaction.py, T3; 1: the whole push) and then passed through ``limit`` when given
+        (unseen_space.py: the push moves nothing out of the seen volume); the return to
+        zero is never limited."""
         push = f_r
         if threat > 0.0 and self.drive is not None and links is not None and links.active:
             v_l = self.links_velocity(frame, theta, links)
             push = v_l if f_r is None else f_r + v_l
         if push is not None and threat < 1.0:
             push = threat * np.asarray(push, dtype=float)
+        if push is not None and limit is not None:
+            push = limit(np.asarray(push, dtype=float))
         offset, rate = self.offset.step(push, dt)
         return YieldStep(offset, rate)
 

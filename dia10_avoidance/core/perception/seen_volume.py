@@ -11,6 +11,19 @@ its depth lies within the camera's range:
 The seen volume is the union of the cameras' frusta (V1). A point outside every frustum is
 space no camera sees: something there is not in the obstacle cloud whatever it is.
 
+The frustum is bounded by six planes, in the optical frame (a_l = -cx / fx, a_r = (W - 1 -
+cx) / fx, b_t = -cy / fy, b_b = (H - 1 - cy) / fy, the margin left out):
+
+    h_1 = (x - a_l z) / sqrt(1 + a_l^2),  h_2 = (a_r z - x) / sqrt(1 + a_r^2),
+    h_3 = (y - b_t z) / sqrt(1 + b_t^2),  h_4 = (b_b z - y) / sqrt(1 + b_b^2),
+    h_5 = z - z_min,                       h_6 = z_max - z                           (V2)
+
+each the signed distance (m) to its plane, positive inside. The frustum's signed distance is
+h = min_k h_k: exact inside (the distance to the nearest face of a convex polyhedron), a
+lower bound of the true distance outside (-h is the largest violation). Its outward normal is
+-grad h_k of the face that attains the minimum, in the base frame. For the union, each point
+takes the frustum with the largest h (V3).
+
 Pure: numpy in, numpy out.
 """
 
@@ -50,6 +63,24 @@ class Frustum:
                     & (u >= -margin_px) & (u <= m.width - 1 + margin_px)
                     & (v >= -margin_px) & (v <= m.height - 1 + margin_px))
 
+    def boundary(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(V2): the signed distance h (k,) m, positive inside, and the outward unit normal
+        (k x 3, base frame) of the face that bounds it, for base-frame points (k x 3)."""
+        opt = self.extrinsics.to_optical(np.asarray(points, dtype=float).reshape(-1, 3))
+        m = self.model
+        a_l, a_r = -m.cx / m.fx, (m.width - 1 - m.cx) / m.fx
+        b_t, b_b = -m.cy / m.fy, (m.height - 1 - m.cy) / m.fy
+        # inward gradients of h_1 .. h_6 in the optical frame (each of unit length)
+        grads = np.array([[1.0, 0.0, -a_l], [-1.0, 0.0, a_r], [0.0, 1.0, -b_t],
+                          [0.0, -1.0, b_b], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
+        grads /= np.linalg.norm(grads, axis=1)[:, None]
+        offsets = np.array([0.0, 0.0, 0.0, 0.0, -self.min_range, self.max_range])
+        h = opt @ grads.T + offsets
+        face = np.argmin(h, axis=1)
+        rows = np.arange(opt.shape[0])
+        outward = -grads[face] @ self.extrinsics.rotation.T
+        return h[rows, face], outward
+
     def corners(self) -> np.ndarray:
         """The 8 corners of the frustum in the base frame (near plane, then far), m."""
         m = self.model
@@ -61,6 +92,17 @@ class Frustum:
         return self.extrinsics.to_base(np.array(out))
 
 
+_EDGES = ((0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4),
+          (0, 4), (1, 5), (2, 6), (3, 7))
+
+
+def frustum_edges(frustum: Frustum) -> np.ndarray:
+    """The 12 edges of a frustum (12 x 2 x 3, base frame, m): the near and far rectangles
+    and the four edges between them."""
+    c = frustum.corners()
+    return np.array([[c[a], c[b]] for a, b in _EDGES])
+
+
 @dataclass(frozen=True)
 class SeenVolume:
     """The union of the cameras' frusta (V1)."""
@@ -70,6 +112,19 @@ class SeenVolume:
     @classmethod
     def of(cls, frusta: Sequence[Frustum]) -> SeenVolume:
         return cls(tuple(frusta))
+
+    def boundary(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(V3): per point (k x 3) the largest signed distance h of the frusta (m, positive
+        inside some frustum; -inf without cameras) and that frustum's outward normal."""
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        h = np.full(points.shape[0], -np.inf)
+        normal = np.zeros_like(points)
+        for f in self.frusta:
+            hf, nf = f.boundary(points)
+            better = hf > h
+            h = np.where(better, hf, h)
+            normal[better] = nf[better]
+        return h, normal
 
     def contains(self, points: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
         """Whether some camera sees each point (k x 3); all False without cameras."""

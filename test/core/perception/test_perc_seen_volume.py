@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from dia10_avoidance.core.model.kinematics import rpy_to_matrix
 from dia10_avoidance.core.perception.depth_projection import CameraModel, Extrinsics
-from dia10_avoidance.core.perception.seen_volume import Frustum, SeenVolume
+from dia10_avoidance.core.perception.seen_volume import Frustum, SeenVolume, frustum_edges
 
 MODEL = CameraModel(320, 240, 262.5, 262.5, 159.5, 119.5)
 # the paper's Kinect: 2.25 m in front of the robot, 0.96 m high, looking along -x
@@ -45,3 +46,40 @@ def test_the_seen_volume_is_the_union():
     assert side.contains(pts).tolist() == [False, True, False]
     assert both.contains(pts).tolist() == [True, True, False]
     assert not SeenVolume.of([]).contains(pts).any()
+
+
+def test_the_boundary_distance_is_signed_and_its_normal_points_out():
+    """(V2): h > 0 exactly where (V1) holds, h is the distance to the nearest face inside,
+    and the outward normal is -dh/dx (central differences) wherever one face is nearest."""
+    rng = np.random.default_rng(0)
+    points = rng.uniform([-0.5, -1.5, 0.0], [2.2, 1.5, 2.2], size=(3000, 3))
+    h, normal = KINECT.boundary(points)
+    assert np.array_equal(h > 0.0, KINECT.contains(points))
+    np.testing.assert_allclose(np.linalg.norm(normal, axis=1), 1.0, atol=1e-12)
+    e = 1e-6
+    grad = np.stack([(KINECT.boundary(points + e * ax)[0]
+                      - KINECT.boundary(points - e * ax)[0]) / (2 * e)
+                     for ax in np.eye(3)], axis=1)
+    np.testing.assert_allclose(grad, -normal, atol=1e-6)
+    # on the axis 1.25 m from the camera: the near plane (0.8 m) is 0.45 m away, the top
+    # face 1.25 sin(atan(119.5 / 262.5)) = 0.518 m, the sides 0.649 m
+    h0, n0 = KINECT.boundary(np.array([[1.0, 0.0, 0.96]]))
+    assert h0[0] == pytest.approx(0.45, abs=1e-9)
+    np.testing.assert_allclose(n0[0], [1.0, 0.0, 0.0], atol=1e-12)  # out toward the camera
+    h1, n1 = KINECT.boundary(np.array([[0.5, 0.0, 1.06]]))  # 1.75 m, 0.1 m above the axis
+    half = np.arctan(119.5 / 262.5)  # the top face's half angle
+    assert h1[0] == pytest.approx((1.75 * np.tan(half) - 0.1) * np.cos(half), abs=1e-9)
+    assert n1[0][2] > 0.9  # out through the top
+    volume = SeenVolume.of([KINECT])
+    hv, _ = volume.boundary(points)
+    np.testing.assert_allclose(hv, h)
+    assert SeenVolume.of([]).boundary(points[:3])[0].tolist() == [-np.inf] * 3
+
+
+def test_a_frustum_has_twelve_edges_between_its_corners():
+    edges = frustum_edges(KINECT)
+    assert edges.shape == (12, 2, 3)
+    corners = KINECT.corners()
+    for a, b in edges:
+        assert min(np.linalg.norm(corners - a, axis=1)) < 1e-12
+        assert min(np.linalg.norm(corners - b, axis=1)) < 1e-12

@@ -1,0 +1,128 @@
+"""Keeping the yield and the escape out of space no camera sees.
+
+The yielding reference (yielding.py) and the escape's turn of f_r (safety/escape.py) move
+the tool, and the arm with it, away from what the cameras see; they must not move it into
+what no camera sees (outside every frustum, seen_volume.py V1-V3), where a person may be
+unseen. A tool velocity w (m/s) that one of them adds moves the arm, through the damped
+pseudo-inverse of the tool's position Jacobian, at u_w = J_p^+ w (rad/s), and each control
+point i (sphere centre c_i with radius r_i, and the tool point) toward the boundary of the
+seen volume at
+
+    s_i = n_i . J_i u_w,    n_i the outward normal of the face nearest c_i (V2-V3).
+
+With h_i the signed distance of c_i to the boundary (positive inside) less r_i, every point
+closer than the margin M obeys a velocity damper (Faverjon and Tournassoud's, as the link
+fields' eq. 16 are):
+
+    s_i <= max(h_i, 0) / T_h                                                       (U1)
+    lambda = min(1, min over those i with s_i > 0 of max(h_i, 0) / (T_h s_i))       (U2)
+
+and w is scaled by lambda: the point slows as it nears the boundary and stops there; a point
+already beyond it (h_i <= 0) may not move farther out. Moving back in is never limited.
+J_p^+ = J_p^T (J_p J_p^T + l^2 I)^-1 with l the singularity damping of eq. (7).
+
+Pure: numpy in, numpy out.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from dia10_avoidance.core.control.point_gradients import distance_gradients
+from dia10_avoidance.core.model.control_points import ControlFrame
+from dia10_avoidance.core.model.kinematics import rpy_to_matrix
+from dia10_avoidance.core.perception.depth_projection import CameraModel, Extrinsics
+from dia10_avoidance.core.perception.seen_volume import Frustum, SeenVolume
+
+
+def seen_volume_of(cfg: Any) -> SeenVolume:
+    """The seen volume of a controller's ``unseen`` section (core/config/controller.py)."""
+    frusta = []
+    for k in range(len(cfg.camera_positions) // 3):
+        w, h, fx, fy, cx, cy = cfg.camera_intrinsics[6 * k:6 * k + 6]
+        rotation = rpy_to_matrix(*cfg.camera_rpys[3 * k:3 * k + 3])
+        frusta.append(Frustum(CameraModel(int(w), int(h), fx, fy, cx, cy),
+                              Extrinsics(rotation, np.array(cfg.camera_positions[3 * k:3 * k + 3],
+                                                            dtype=float)),
+                              cfg.min_range, cfg.max_range))
+    return SeenVolume.of(frusta)
+
+
+class UnseenGuard:
+    """(U1-U2) for one seen volume."""
+
+    def __init__(self, volume: SeenVolume, radii: np.ndarray, margin: float, horizon: float,
+                 damping: float = 0.05) -> None:
+        if margin <= 0.0 or horizon <= 0.0:
+            raise ValueError('margin and horizon must be positive')
+        self.volume = volume
+        self.radii = np.append(np.asarray(radii, dtype=float), 0.0)  # the tool point last
+        self.margin = float(margin)
+        self.horizon = float(horizon)
+        self.damping = float(damping)
+
+    def limit(self, frame: ControlFrame, w: np.ndarray | None) -> np.ndarray | None:
+        """The tool velocity ``w`` (3,) m/s with (U1) holding for every guarded point:
+        (U3) then (U2)."""
+        if w is None:
+            return None
+        w = np.asarray(w, dtype=float)
+        if not np.any(w):
+            return w
+        rows, allowed = self._constraints(frame)
+        if rows is None:
+            return w
+        for _ in range(3):  # (U3): take out what crosses, keep the rest
+            excess = rows @ w - allowed
+            worst = int(np.argmax(excess))
+            if excess[worst] <= 1e-12:
+                return w
+            a = rows[worst]
+            w = w - excess[worst] / max(float(a @ a), 1e-12) * a
+        speeds = rows @ w
+        out = speeds > allowed + 1e-12
+        if out.any():  # (U2) for what the projections left
+            w = w * float(min(1.0, np.min(np.where(speeds[out] > 0.0,
+                                                   np.maximum(allowed[out], 0.0)
+                                                   / speeds[out], 1.0))))
+        return w
+
+    def scale(self, frame: ControlFrame, w: np.ndarray | None) -> float:
+        """lambda of (U2) in [0, 1] for the tool velocity ``w`` (3,) m/s at ``frame``."""
+        if w is None:
+            return 1.0
+        w = np.asarray(w, dtype=float)
+        if not np.any(w):
+            return 1.0
+        rows, allowed = self._constraints(frame)
+        if rows is None:
+            return 1.0
+        speeds = rows @ w
+        out = speeds > 0.0
+        if not out.any():
+            return 1.0
+        return float(min(1.0, np.min(allowed[out] / speeds[out])))
+
+    def _constraints(self, frame: ControlFrame) -> tuple[np.ndarray | None, np.ndarray]:
+        """(U1) as rows a_i (k x 3) and bounds b_i (k,): a_i . w <= b_i for the guarded
+        points, a_i = (J_p^+)^T J_i^T n_i; None when no point is within the margin."""
+        points = np.vstack([frame.centres, frame.tool_position[None]])
+        h, normal = self.volume.boundary(points)
+        h = h - self.radii
+        near = h < self.margin
+        if not near.any():
+            return None, np.zeros(0)
+        jp = frame.jacobian[:3]
+        pinv = jp.T @ np.linalg.inv(jp @ jp.T + self.damping ** 2 * np.eye(3))  # n x 3
+        rows = []
+        spheres = np.flatnonzero(near[:-1])
+        if spheres.size:
+            grads = distance_gradients(frame.world_jacobian, frame.support_mask,
+                                       frame.centres, spheres, normal[spheres])
+            rows.append(grads @ pinv)
+        if near[-1]:
+            rows.append((normal[-1] @ jp @ pinv)[None, :])
+        allowed = np.maximum(h[near], 0.0) / self.horizon
+        return np.vstack(rows), allowed

@@ -1,0 +1,111 @@
+"""Keeping the yield and the escape out of space no camera sees (unseen_space.py, U1-U2)."""
+
+from __future__ import annotations
+
+from ctrl_sim import Sim, controller
+import numpy as np
+import pytest
+
+from dia10_avoidance.core.control.unseen_space import UnseenGuard, seen_volume_of
+from dia10_avoidance.core.perception.depth_projection import CameraModel, Extrinsics
+from dia10_avoidance.core.perception.seen_volume import Frustum, SeenVolume
+
+# optical axes in the base frame: x_o = -y, y_o = +z, z_o = -x (a camera looking along -x)
+LOOK_BACK = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+WIDE = CameraModel(320, 240, 120.0, 120.0, 159.5, 119.5)
+
+
+def blob(centre, n=300, radius=0.05, seed=0):
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(n, 3))
+    d *= (radius * rng.random(n) ** (1 / 3) / np.linalg.norm(d, axis=1))[:, None]
+    return np.asarray(centre, dtype=float) + d
+
+
+def camera_in_front(tool, behind):
+    """A wide camera 1 m in front of the tool (+x) looking back at it, whose far plane lies
+    ``behind`` m beyond the tool: what is farther back (-x) nobody sees."""
+    return SeenVolume.of([Frustum(WIDE, Extrinsics(LOOK_BACK, tool + np.array([1.0, 0, 0])),
+                                  0.3, 1.0 + behind)])
+
+
+def test_the_scale_is_one_far_from_the_boundary_and_zero_beyond_it(robot, profile):
+    ctrl = controller(robot, profile)
+    frame = Sim(ctrl).step().frame
+    tool = frame.tool_position
+    radii = ctrl.points.radii
+    far = UnseenGuard(camera_in_front(tool, 5.0), radii, 0.15, 0.5)  # everything well seen
+    assert far.scale(frame, np.array([-0.3, 0.0, 0.0])) == 1.0
+    near = UnseenGuard(camera_in_front(tool, 0.05), radii, 0.15, 0.5)
+    back = np.array([-0.3, 0.0, 0.0])
+    # the arm behind the tool is already unseen: it may not go farther out
+    assert near.scale(frame, back) == 0.0
+    # a point 0.1 m inside moves out at most 0.1 / 0.5 m/s: a slow push passes, a fast one
+    # is scaled to that speed
+    inside = UnseenGuard(camera_in_front(tool, 5.0), radii, 10.0, 0.5)
+    h, _ = inside.volume.boundary(np.vstack([frame.centres, tool[None]]))
+    assert (h - inside.radii > 0.0).all()
+    fast = inside.scale(frame, np.array([0.0, 0.0, 50.0]))
+    assert 0.0 < fast < 1.0
+    assert inside.scale(frame, np.array([0.0, 0.0, 1e-4])) == 1.0
+    assert near.scale(frame, None) == 1.0 and near.scale(frame, np.zeros(3)) == 1.0
+
+
+def test_the_yield_does_not_take_the_tool_out_of_view(robot, profile):
+    """A hand 0.15 m in front of the tool pushes it back (-x), toward a far plane 6 cm
+    behind it. Without the guard the yielding reference takes the tool past the plane; with
+    it the tool stops short of it, and the arm still gives way where it is seen."""
+    ctrl0 = controller(robot, profile)
+    tool = Sim(ctrl0).step().frame.tool_position
+    hand = tool + np.array([0.15, 0.0, 0.0])
+    volume = camera_in_front(tool, 0.06)
+    depth = {}
+    for guarded in (False, True):
+        ctrl = controller(robot, profile, **{'ee_yield.enabled': True, 'obstacles.min_points': 5,
+                                             'unseen.enabled': guarded})
+        if guarded:
+            ctrl.set_seen_volume(volume)
+        sim = Sim(ctrl, cloud=lambda t: blob(hand, seed=int(t * 30)))
+        sim.run(2.0)
+        h, _ = volume.boundary(np.array(sim.tool()[0])[None])
+        depth[guarded] = float(h[0])
+    assert depth[False] < 0.0, depth  # the unguarded yield goes out of view
+    assert depth[True] > 0.0, depth
+
+
+def test_the_cameras_of_the_section_make_the_seen_volume(profile):
+    cfg = profile['controller'].unseen
+    import dataclasses
+
+    two = dataclasses.replace(cfg, camera_positions=(2.25, 0.0, 0.96, -2.0, 0.0, 1.0),
+                              camera_rpys=(-np.pi / 2, 0.0, np.pi / 2, -np.pi / 2, 0.0,
+                                           -np.pi / 2),
+                              camera_intrinsics=(320, 240, 262.5, 262.5, 159.5, 119.5) * 2)
+    volume = seen_volume_of(two)
+    assert len(volume.frusta) == 2
+    assert volume.contains(np.array([[1.0, 0.0, 0.96], [-0.5, 0.0, 1.0]])).all()
+    assert volume.frusta[0].model.width == 320
+    with pytest.raises(Exception, match='camera_rpys'):
+        dataclasses.replace(cfg, camera_positions=(0.0, 0.0, 1.0)).validate()
+
+
+def test_the_limit_takes_out_only_what_crosses(robot, profile):
+    """(U3): a push that would move a guarded point out faster than (U1) allows keeps its
+    part along the boundary; the result obeys (U1) for every guarded point."""
+    ctrl = controller(robot, profile)
+    frame = Sim(ctrl).step().frame
+    tool = frame.tool_position
+    guard = UnseenGuard(camera_in_front(tool, 5.0), ctrl.points.radii, 10.0, 0.5)
+    rows, allowed = guard._constraints(frame)
+    rng = np.random.default_rng(5)
+    kept = 0
+    for _ in range(50):
+        w = rng.normal(0.0, 2.0, 3)
+        out = guard.limit(frame, w)
+        assert np.all(rows @ out <= allowed + 1e-9)
+        if np.all(rows @ w <= allowed):
+            np.testing.assert_allclose(out, w)  # nothing crossed: unchanged
+        elif np.linalg.norm(out) > 0.2 * np.linalg.norm(w) * guard.scale(frame, w):
+            kept += 1
+    assert kept > 0  # the projection keeps more than the scale alone would
+    assert guard.limit(frame, None) is None
