@@ -6,6 +6,7 @@ from ctrl_sim import Sim, controller
 import numpy as np
 import pytest
 
+from dia10_avoidance.core.config.schema import ConfigError
 from dia10_avoidance.core.control.unseen_space import UnseenGuard, seen_volume_of
 from dia10_avoidance.core.perception.depth_projection import CameraModel, Extrinsics
 from dia10_avoidance.core.perception.seen_volume import Frustum, SeenVolume
@@ -85,7 +86,7 @@ def test_the_cameras_of_the_section_make_the_seen_volume(profile):
     assert len(volume.frusta) == 2
     assert volume.contains(np.array([[1.0, 0.0, 0.96], [-0.5, 0.0, 1.0]])).all()
     assert volume.frusta[0].model.width == 320
-    with pytest.raises(Exception, match='camera_rpys'):
+    with pytest.raises(ConfigError, match='camera_rpys'):
         dataclasses.replace(cfg, camera_positions=(0.0, 0.0, 1.0)).validate()
 
 
