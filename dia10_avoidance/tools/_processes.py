@@ -38,6 +38,7 @@ class ProcessGroup:
         self.say = say or (lambda _text: None)
         self.started: list[Started] = []
         self._previous_sigterm: Any = None
+        self._stopping = False
 
     # starting ----------------------------------------------------------------------------
     def start(self, name: str, argv: Sequence[str], env: Mapping[str, str] | None = None,
@@ -48,14 +49,28 @@ class ProcessGroup:
         if out is not None:
             popen.setdefault('stdout', out)
             popen.setdefault('stderr', subprocess.STDOUT)
+        # A SIGTERM or Ctrl-C while Popen runs (the child may already exist, its exec done,
+        # while Popen waits on its error pipe) would leave a process the group does not know
+        # of: the signals are held for that moment and delivered once it is registered.
+        held: list[int] = []
+        saved = {}
+        if threading.current_thread() is threading.main_thread():
+            saved = {sig: signal.signal(sig, lambda signum, _f: held.append(signum))
+                     for sig in (signal.SIGINT, signal.SIGTERM)}
         try:
-            proc = subprocess.Popen(list(argv), env=None if env is None else dict(env),
-                                    start_new_session=True, **popen)
-        except BaseException:
-            if out is not None:
-                out.close()
-            raise
-        self.started.append(Started(name, proc, out))
+            try:
+                proc = subprocess.Popen(list(argv), env=None if env is None else dict(env),
+                                        start_new_session=True, **popen)
+            except BaseException:
+                if out is not None:
+                    out.close()
+                raise
+            self.started.append(Started(name, proc, out))
+        finally:
+            for sig, handler in saved.items():
+                signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+            for sig in held:
+                signal.raise_signal(sig)
         return proc
 
     def exited(self) -> tuple[str, int] | None:
@@ -121,6 +136,9 @@ class ProcessGroup:
 
     # the context ----------------------------------------------------------------------------
     def _on_sigterm(self, signum: int, _frame: Any) -> None:
+        if self._stopping:  # already ending them all: a second SIGTERM must not cut that short
+            self.say('SIGTERM while stopping: still stopping')
+            return
         raise SystemExit(128 + signum)
 
     def __enter__(self) -> ProcessGroup:
@@ -129,9 +147,11 @@ class ProcessGroup:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        self._stopping = True
         try:
             self.stop('an exception' if exc_type not in (None, SystemExit) else '')
         finally:
+            self._stopping = False
             if self._previous_sigterm is not None:
                 signal.signal(signal.SIGTERM, self._previous_sigterm)
                 self._previous_sigterm = None

@@ -150,3 +150,46 @@ def test_bench_perception_whose_node_dies_leaves_no_process():
     assert bench.returncode != 0
     assert 'cloud_filter exited with code -9' in out, out[-2000:]
     assert tagged(tag) == {}
+
+
+def test_a_sigterm_while_a_process_is_being_started_still_ends_it(monkeypatch):
+    """The signal lands after the child exists but before Popen has returned (on a loaded
+    machine the parent waits on the child's exec for a while): the group must know of it."""
+    tag = uuid.uuid4().hex
+    monkeypatch.setenv(TAG, tag)
+    real_popen = subprocess.Popen
+
+    def popen_then_sigterm(*args, **kwargs):
+        proc = real_popen(*args, **kwargs)
+        signal.raise_signal(signal.SIGTERM)  # as if it came while Popen still ran
+        return proc
+
+    monkeypatch.setattr(subprocess, 'Popen', popen_then_sigterm)
+    with pytest.raises(SystemExit) as ended, ProcessGroup(0.5) as group:
+        group.start('sleeper', [sys.executable, '-c', SLEEPER], stdout=subprocess.PIPE)
+        pytest.fail('the SIGTERM was not delivered once the process was registered')
+    assert ended.value.code == 128 + signal.SIGTERM
+    assert [s.name for s in group.started] == ['sleeper']
+    assert tagged(tag) == {}
+
+
+def test_a_second_sigterm_does_not_cut_the_stop_short(monkeypatch):
+    tag = uuid.uuid4().hex
+    monkeypatch.setenv(TAG, tag)
+    said = []
+    with pytest.raises(SystemExit), ProcessGroup(0.5, said.append) as group:
+        stubborn = group.start('stubborn', [sys.executable, '-c', STUBBORN],
+                               stdout=subprocess.PIPE)
+        assert stubborn.stdout.readline().strip() == b'ready'
+        real_signal = group._signal
+
+        def signal_then_sigterm(s, sig):
+            real_signal(s, sig)
+            if sig == signal.SIGINT:
+                signal.raise_signal(signal.SIGTERM)  # a second SIGTERM during the stop
+
+        monkeypatch.setattr(group, '_signal', signal_then_sigterm)
+        signal.raise_signal(signal.SIGTERM)
+    assert 'SIGTERM while stopping: still stopping' in said
+    assert group.started[0].proc.returncode == -signal.SIGKILL
+    assert tagged(tag) == {}
