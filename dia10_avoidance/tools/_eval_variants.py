@@ -20,9 +20,10 @@ from ..sim.scenario import Scenario
 VARIANT_NAMES = ('none', 'paper', 'paper_escape', 'full', 'full_evade')
 # Keeping the task (beyond the paper): the null-space posture objective (posture.py), the
 # reaction in proportion to the threat (reaction.py) and the yield kept out of space no camera
-# sees (unseen_space.py, the scenario's cameras), in the variants that yield.
+# sees (unseen_space.py, the scenario's cameras; the space behind obstacles included, V4), in
+# the variants that yield.
 TASK_KEEPING: dict[str, Any] = {'posture.enabled': True, 'ee_yield.proportional': True,
-                                'unseen.enabled': True}
+                                'unseen.enabled': True, 'unseen.occlusion': True}
 # What each variant sets: (avoidance on, controller overrides). The keys are the contract
 # with the controller's safety wiring (core/config/controller.py).
 VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {

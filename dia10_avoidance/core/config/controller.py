@@ -246,6 +246,18 @@ class UnseenConfig:
                           'boundary are guarded', low=0.0, low_open=True, high=2.0, unit='m')
     horizon: float = param(0.5, 'a guarded point may approach the boundary at most at its '
                            'distance over this time', low=0.01, high=10.0, unit='s')
+    occlusion: bool = param(False, 'the space behind obstacles, as the cameras see them, is '
+                            'unseen too (shadow cones of the obstacle points; use with the '
+                            'occlusion shadows of cloud_filter)')
+    occluder_cell: float = param(0.1, 'the obstacle points are merged into cells of this side '
+                                 'for the shadows, each a ball around its centre that covers '
+                                 'it', low=0.02, high=0.5, unit='m')
+    occluder_min_distance: float = param(
+        1.0, 'only obstacle points at least this far from every control point cast shadows '
+        "here: nearer ones are the fields' and the monitor's (and, with cloud_filter's "
+        'occlusion shadows, so is the space just behind them); a shadow of such a point '
+        'held the yield against the person it was moving away from', low=0.0, high=10.0,
+        unit='m')
 
     def validate(self) -> None:
         n = len(self.camera_positions) // 3

@@ -179,7 +179,10 @@ class ReactiveController:
         (unseen_space.py); the scenario runner sets its scenario's cameras here."""
         u = self.cfg.unseen
         self.unseen = UnseenGuard(volume, self.points.radii, u.margin, u.horizon,
-                                  self.cfg.singularity.damping)
+                                  self.cfg.singularity.damping,
+                                  u.occluder_cell if u.occlusion else 0.0,
+                                  u.occluder_min_distance)
+        self._occluding: ObstacleSet | None = None  # the set the guard's occluders are of
 
     @property
     def ssm(self):
@@ -346,6 +349,11 @@ class ReactiveController:
                                     f'S_p {monitor.protective_distance:.3f} m')
         ref = self._advance_reference(frame, speed, dt, not fields.avoiding and speed >= 1.0)
         f_r = None if fields.ee is None else fields.ee.f_r
+        if self.unseen is not None and self.unseen.occluder_cell > 0.0 \
+                and seen is not self._occluding:  # (V4): once per obstacle set
+            self._occluding = seen
+            self.unseen.set_occluders(None if seen is None or not len(seen)
+                                      else seen.index.padded[:-1], frame)
         escaped = None
         if self.escape is not None:
             step = self.escape.step(f_r, seen, frame.tool_position, t)

@@ -21,11 +21,24 @@ and w is scaled by lambda: the point slows as it nears the boundary and stops th
 already beyond it (h_i <= 0) may not move farther out. Moving back in is never limited.
 J_p^+ = J_p^T (J_p J_p^T + l^2 I)^-1 with l the singularity damping of eq. (7).
 
+With occlusion on, what the cameras cannot see behind an obstacle is unseen too (V4): the
+obstacle points are merged into cells of side e (once per obstacle set), each a ball of
+radius e sqrt(3) / 2 around its cell's centre that covers the cell, and each ball's shadow
+cone bounds the seen volume as the frusta's faces do, for the points outside every shadow
+(U4): a seen point may not enter a shadow, but a point already in one (the arm behind a
+person who stands between it and the camera) is held by the frusta alone, so that moving
+away from that person, deeper into their shadow, stays allowed. Only cells at least D_o
+(``occluder_min_distance``) from every control point cast shadows here (U5): what is nearer
+is what the fields and the monitor react to, and the space just behind it is theirs too
+with cloud_filter's occlusion shadows (perception/occlusion.py). With every cell counted,
+the shadow of the person being yielded from held the yield against that person.
+
 Pure: numpy in, numpy out.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -54,7 +67,8 @@ class UnseenGuard:
     """(U1-U2) for one seen volume."""
 
     def __init__(self, volume: SeenVolume, radii: np.ndarray, margin: float, horizon: float,
-                 damping: float = 0.05) -> None:
+                 damping: float = 0.05, occluder_cell: float = 0.0,
+                 occluder_min_distance: float = 0.0) -> None:
         if margin <= 0.0 or horizon <= 0.0:
             raise ValueError('margin and horizon must be positive')
         self.volume = volume
@@ -62,6 +76,45 @@ class UnseenGuard:
         self.margin = float(margin)
         self.horizon = float(horizon)
         self.damping = float(damping)
+        self.occluder_cell = float(occluder_cell)  # 0: the frusta alone
+        self.occluder_min_distance = float(occluder_min_distance)
+        self.occluders: np.ndarray | None = None  # ball centres (m x 3), set_occluders()
+
+    @property
+    def occluder_radius(self) -> float:
+        """The radius of an occluder ball, e sqrt(3) / 2 (m): it covers its cell."""
+        return 0.5 * math.sqrt(3.0) * self.occluder_cell
+
+    def set_occluders(self, points: np.ndarray | None,
+                      frame: ControlFrame | None = None) -> None:
+        """The obstacle points (k x 3, base frame) whose shadows count as unseen (V4), merged
+        into cells of side ``occluder_cell``; with ``frame``, only the cells whose centre is
+        at least ``occluder_min_distance`` from every control point (sphere surfaces and the
+        tool point). None or no points: no shadow. Ignored when occlusion is off."""
+        occluders = self.occluders_of(points)
+        if occluders is not None and frame is not None and self.occluder_min_distance > 0.0:
+            centres = np.vstack([frame.centres, frame.tool_position[None]])
+            gap = (np.linalg.norm(occluders[:, None, :] - centres[None], axis=2)
+                   - self.radii[None, :]).min(axis=1)
+            occluders = occluders[gap >= self.occluder_min_distance]
+            if occluders.shape[0] == 0:
+                occluders = None
+        self.occluders = occluders
+
+    def occluders_of(self, points: np.ndarray | None) -> np.ndarray | None:
+        """The occluder balls' centres (m x 3) of obstacle points (k x 3): the centres of
+        the cells of side ``occluder_cell`` that hold a point; None without points."""
+        if self.occluder_cell <= 0.0 or points is None or len(points) == 0:
+            return None
+        idx = np.floor(np.asarray(points, dtype=float).reshape(-1, 3)
+                       / self.occluder_cell).astype(np.int64)
+        low = idx.min(axis=0)
+        idx -= low
+        span = idx.max(axis=0) + 1
+        key = np.unique((idx[:, 0] * span[1] + idx[:, 1]) * span[2] + idx[:, 2])  # one int
+        cells = np.column_stack([key // (span[1] * span[2]), key // span[2] % span[1],
+                                 key % span[2]]) + low
+        return (cells + 0.5) * self.occluder_cell
 
     def limit(self, frame: ControlFrame, w: np.ndarray | None) -> np.ndarray | None:
         """The tool velocity ``w`` (3,) m/s with (U1) holding for every guarded point:
@@ -109,7 +162,13 @@ class UnseenGuard:
         """(U1) as rows a_i (k x 3) and bounds b_i (k,): a_i . w <= b_i for the guarded
         points, a_i = (J_p^+)^T J_i^T n_i; None when no point is within the margin."""
         points = np.vstack([frame.centres, frame.tool_position[None]])
-        h, normal = self.volume.boundary(points)
+        parts = self.volume.boundaries(points, self.occluders, self.occluder_radius)
+        h, normal = parts[0]
+        if len(parts) > 1:  # (V4) for what is in view: keep it out of shadows (U4)
+            hs, ns = parts[1]
+            entering = (hs < h) & (hs >= 0.0)
+            h = np.where(entering, hs, h)
+            normal[entering] = ns[entering]
         h = h - self.radii
         near = h < self.margin
         if not near.any():

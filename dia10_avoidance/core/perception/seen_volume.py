@@ -24,6 +24,20 @@ lower bound of the true distance outside (-h is the largest violation). Its outw
 -grad h_k of the face that attains the minimum, in the base frame. For the union, each point
 takes the frustum with the largest h (V3).
 
+Occlusion: a camera sees nothing behind an obstacle. An occluder, a ball of radius rho at o
+(base frame), hides from the camera at c the cone with apex c, axis a = (o - c) / L
+(L = ||o - c|| > rho) and half-angle alpha, sin alpha = rho / L, beyond the ball. For a point
+x, with v = x - c, s = v . a (along the axis) and p = v - s a (across it, d = ||p||):
+
+    h_o = d cos alpha - s sin alpha   where s >= L cos^2 alpha (behind the ball),
+    h_o = +inf                        in front of it,                               (V4)
+
+the signed distance (m) to the cone's surface, positive outside the shadow; its gradient is
+cos alpha p / d - sin alpha a (unit). Within a camera's frustum a point is seen when it is
+outside every occluder's shadow: that camera's h is min(h_frustum, min_o h_o), with the
+normal of whichever attains it, and (V3) takes the largest over the cameras. Every occluder
+hides from every camera (an obstacle is in the way whoever looks).
+
 Pure: numpy in, numpy out.
 """
 
@@ -113,18 +127,33 @@ class SeenVolume:
     def of(cls, frusta: Sequence[Frustum]) -> SeenVolume:
         return cls(tuple(frusta))
 
-    def boundary(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def boundary(self, points: np.ndarray, occluders: np.ndarray | None = None,
+                 radius: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """(V3): per point (k x 3) the largest signed distance h of the frusta (m, positive
-        inside some frustum; -inf without cameras) and that frustum's outward normal."""
+        inside some frustum; -inf without cameras) and that frustum's outward normal; with
+        ``occluders`` (m x 3, balls of ``radius`` m), each camera's shadows count (V4)."""
+        return self.boundaries(points, occluders, radius)[-1]
+
+    def boundaries(self, points: np.ndarray, occluders: np.ndarray | None = None,
+                   radius: float = 0.0) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+        """(V3) for the frusta alone, then (when ``occluders`` are given) with the shadows
+        (V4): one or two (h, outward normal) pairs, each frustum evaluated once."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
-        h = np.full(points.shape[0], -np.inf)
-        normal = np.zeros_like(points)
+        shadows = occluders is not None and len(occluders) > 0 and radius > 0.0
+        out = [(np.full(points.shape[0], -np.inf), np.zeros_like(points))
+               for _ in range(2 if shadows else 1)]
         for f in self.frusta:
             hf, nf = f.boundary(points)
-            better = hf > h
-            h = np.where(better, hf, h)
-            normal[better] = nf[better]
-        return h, normal
+            per = [(hf, nf)]
+            if shadows:
+                hs, ns = shadow_boundary(f.extrinsics.position, occluders, radius, points)
+                shadowed = hs < hf
+                per.append((np.where(shadowed, hs, hf), np.where(shadowed[:, None], ns, nf)))
+            for (h, normal), (hk, nk) in zip(out, per, strict=True):
+                better = hk > h
+                h[better] = hk[better]
+                normal[better] = nk[better]
+        return tuple(out)
 
     def contains(self, points: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
         """Whether some camera sees each point (k x 3); all False without cameras."""
@@ -133,3 +162,46 @@ class SeenVolume:
         for f in self.frusta:
             seen |= f.contains(points, margin_px)
         return seen
+
+
+def shadow_boundary(viewpoint: np.ndarray, occluders: np.ndarray, radius: float,
+                    points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(V4) for a camera at ``viewpoint`` (3,): per point (k x 3) the least signed distance
+    to the shadow of any occluder (balls of ``radius`` m at ``occluders``, m x 3), m,
+    positive outside every shadow (+inf where no occluder lies in front), and the outward
+    unit normal (into that shadow) of the one that attains it."""
+    c = np.asarray(viewpoint, dtype=float).reshape(3)
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    oc = np.asarray(occluders, dtype=float).reshape(-1, 3) - c
+    length = np.linalg.norm(oc, axis=1)
+    keep = length > radius  # a camera inside an occluder: left to the fields
+    oc, length = oc[keep], length[keep]
+    k = points.shape[0]
+    if oc.shape[0] == 0 or k == 0:
+        return np.full(k, np.inf), np.zeros((k, 3))
+    axis = oc / length[:, None]
+    sin_a = radius / length
+    cos_a = np.sqrt(1.0 - sin_a * sin_a)
+    v = points - c
+    s = v @ axis.T  # k x m
+    h = np.einsum('ij,ij->i', v, v)[:, None] - s * s  # d^2, then h (in place: the k x m
+    np.maximum(h, 0.0, out=h)                          # arrays dominate the cost)
+    np.sqrt(h, out=h)
+    h *= cos_a
+    h -= s * sin_a
+    h[s < length * cos_a * cos_a] = np.inf  # in front of the ball
+    j = np.argmin(h, axis=1)
+    rows = np.arange(k)
+    h_min = h[rows, j]
+    a = axis[j]
+    across = v - s[rows, j][:, None] * a
+    norm = np.sqrt(np.einsum('ij,ij->i', across, across))
+    on_axis = norm <= 1e-9
+    if on_axis.any():  # on the axis itself any direction across it leaves the shadow
+        helper = np.where(np.abs(a[on_axis, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+        across[on_axis] = np.cross(a[on_axis], helper)
+        norm[on_axis] = np.linalg.norm(across[on_axis], axis=1)
+    across /= norm[:, None]
+    outward = sin_a[j][:, None] * a - cos_a[j][:, None] * across  # -(the gradient of V4)
+    outward[~np.isfinite(h_min)] = 0.0
+    return h_min, outward

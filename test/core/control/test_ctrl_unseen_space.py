@@ -110,3 +110,60 @@ def test_the_limit_takes_out_only_what_crosses(robot, profile):
             kept += 1
     assert kept > 0  # the projection keeps more than the scale alone would
     assert guard.limit(frame, None) is None
+
+
+def test_the_yield_does_not_take_the_tool_into_an_obstacles_shadow(robot, profile):
+    """(V4) with occlusion on: a hand beside the tool pushes it sideways (+y), toward the
+    space that a person nearer the camera hides from it. Without occlusion the yield takes
+    the tool into that shadow; with it the tool stops outside, and still gives way. The same
+    person within occluder_min_distance of the arm casts no shadow here (U5)."""
+    ctrl0 = controller(robot, profile)
+    tool = Sim(ctrl0).step().frame.tool_position
+    camera = tool + np.array([3.0, 0.0, 0.0])
+    volume = SeenVolume.of([Frustum(WIDE, Extrinsics(LOOK_BACK, camera), 0.3, 6.0)])
+    hand = tool + np.array([0.0, -0.15, 0.0])
+    # 1.5 m from the tool, half way to the camera: beyond the fields' reach and beyond
+    # occluder_min_distance (U5); its shadow at the tool's depth spans about 0.14-0.46 m in y
+    person = tool + np.array([1.5, 0.15, 0.0])
+    cloud = lambda t: np.vstack([blob(hand, seed=int(t * 30)),  # noqa: E731
+                                 blob(person, n=600, radius=0.06, seed=7)])
+    # the shadows as the guard makes them, to measure where the tool ends
+    shadows = UnseenGuard(volume, np.zeros(0), 0.15, 0.5, occluder_cell=0.04)
+    shadows.set_occluders(cloud(0.0))
+    end, moved = {}, {}
+    for occlusion in (False, True):
+        ctrl = controller(robot, profile, **{'ee_yield.enabled': True, 'obstacles.min_points': 5,
+                                             'ee_yield.max_offset': 0.4,
+                                             'unseen.enabled': True,
+                                             'unseen.occlusion': occlusion,
+                                             'unseen.occluder_cell': 0.04})
+        ctrl.set_seen_volume(volume)
+        sim = Sim(ctrl, cloud=cloud)
+        sim.run(2.5)
+        at = np.array(sim.tool()[0])
+        guard = ctrl.unseen
+        assert (guard.occluders is not None) == occlusion
+        h, _ = volume.boundary(at[None], shadows.occluders, shadows.occluder_radius)
+        end[occlusion], moved[occlusion] = float(h[0]), float(at[1] - tool[1])
+    assert end[False] < 0.0, end  # into the shadow
+    assert end[True] > 0.0, end
+    assert moved[True] > 0.01, moved  # it still gave way, in view
+
+
+def test_only_obstacles_away_from_the_arm_cast_shadows(robot, profile):
+    """(U5): occluder cells nearer than occluder_min_distance to a control point are left
+    to the fields; the cells are the centres of the occupied cells of side e."""
+    ctrl = controller(robot, profile)
+    frame = Sim(ctrl).step().frame
+    tool = frame.tool_position
+    guard = UnseenGuard(camera_in_front(tool, 5.0), ctrl.points.radii, 0.15, 0.5,
+                        occluder_cell=0.1, occluder_min_distance=1.0)
+    near, far = tool + np.array([0.3, 0.0, 0.0]), tool + np.array([2.0, 0.0, 0.0])
+    guard.set_occluders(np.vstack([near, far]))
+    assert len(guard.occluders) == 2  # without the frame: both
+    guard.set_occluders(np.vstack([near, far]), frame)
+    assert guard.occluders.shape == (1, 3)
+    np.testing.assert_allclose(guard.occluders[0], (np.floor(far / 0.1) + 0.5) * 0.1)
+    assert np.linalg.norm(guard.occluders[0] - far) <= guard.occluder_radius
+    guard.set_occluders(near[None], frame)
+    assert guard.occluders is None

@@ -7,7 +7,12 @@ import pytest
 
 from dia10_avoidance.core.model.kinematics import rpy_to_matrix
 from dia10_avoidance.core.perception.depth_projection import CameraModel, Extrinsics
-from dia10_avoidance.core.perception.seen_volume import Frustum, SeenVolume, frustum_edges
+from dia10_avoidance.core.perception.seen_volume import (
+    Frustum,
+    SeenVolume,
+    frustum_edges,
+    shadow_boundary,
+)
 
 MODEL = CameraModel(320, 240, 262.5, 262.5, 159.5, 119.5)
 # the paper's Kinect: 2.25 m in front of the robot, 0.96 m high, looking along -x
@@ -83,3 +88,52 @@ def test_a_frustum_has_twelve_edges_between_its_corners():
     for a, b in edges:
         assert min(np.linalg.norm(corners - a, axis=1)) < 1e-12
         assert min(np.linalg.norm(corners - b, axis=1)) < 1e-12
+
+
+def _ray_passes_ball(c: np.ndarray, x: np.ndarray, o: np.ndarray, rho: float) -> bool:
+    """Whether the segment from c to x meets the ball (o, rho): x is hidden behind it."""
+    seg = x - c
+    t = np.clip(np.dot(o - c, seg) / np.dot(seg, seg), 0.0, 1.0)
+    return bool(np.linalg.norm(c + t * seg - o) < rho)
+
+
+def test_an_occluders_shadow_is_what_its_ball_hides_and_its_normal_points_in():
+    """(V4): h_o < 0 exactly where the ray from the camera to the point passes through the
+    ball (points clearly behind it), and the outward normal is -dh/dx by differences."""
+    c = KINECT.extrinsics.position
+    o, rho = np.array([1.6, 0.1, 1.0]), 0.1
+    rng = np.random.default_rng(3)
+    points = rng.uniform([-0.5, -0.6, 0.4], [1.2, 0.8, 1.6], size=(4000, 3))  # behind o
+    h, normal = shadow_boundary(c, o[None], rho, points)
+    hidden = np.array([_ray_passes_ball(c, x, o, rho) for x in points])
+    assert hidden.sum() > 50
+    np.testing.assert_array_equal(h < 0.0, hidden)
+    e = 1e-6
+    grad = np.stack([(shadow_boundary(c, o[None], rho, points + e * ax)[0]
+                      - shadow_boundary(c, o[None], rho, points - e * ax)[0]) / (2 * e)
+                     for ax in np.eye(3)], axis=1)
+    off_axis = np.linalg.norm(np.cross(points - c, o - c), axis=1) > 1e-3
+    np.testing.assert_allclose(normal[off_axis], -grad[off_axis], atol=1e-6)
+    # nothing in front of the camera's side of the ball is shadowed by it
+    front = np.array([[2.0, 0.1, 1.0], [1.75, 0.1, 1.0]])
+    assert np.isinf(shadow_boundary(c, o[None], rho, front)[0]).all()
+
+
+def test_occluders_shrink_the_seen_volume_for_every_camera():
+    c = KINECT.extrinsics.position
+    behind = np.array([0.5, 0.0, 0.96])  # on the Kinect's axis, seen when nothing is between
+    person = np.array([[1.5, 0.0, 0.96]])
+    h0, _ = SeenVolume.of([KINECT]).boundary(behind[None])
+    h1, n1 = SeenVolume.of([KINECT]).boundary(behind[None], person, 0.1)
+    assert h0[0] > 0.0 and h1[0] < 0.0
+    # on the axis: the normal is across it (any way out of the shadow is the shortest)
+    assert abs(np.dot(n1[0], (behind - c) / np.linalg.norm(behind - c))) < 0.2
+    # a second camera from the side still sees the point: the union keeps it
+    side = Frustum(MODEL, Extrinsics(rpy_to_matrix(-np.pi / 2, 0.0, np.pi),
+                                     np.array([0.5, 2.5, 0.96])), 0.8, 4.0)
+    assert side.contains(behind[None])[0]
+    h2, _ = SeenVolume.of([KINECT, side]).boundary(behind[None], person, 0.1)
+    assert h2[0] > 0.0
+    # without occluders, or with radius 0, the frusta alone
+    np.testing.assert_array_equal(SeenVolume.of([KINECT]).boundary(behind[None], None, 0.1)[0],
+                                  h0)
