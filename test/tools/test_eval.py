@@ -100,12 +100,13 @@ def test_suite_reaches_close_no_faster_than_the_walking_speed(path):
 def test_variant_overrides_are_gated_by_the_controller_keys():
     everything = {'escape.enabled', 'ssm.enabled', 'ee_yield.enabled', 'ee_yield.links',
                   'obstacles.min_points', 'ssm.evade_in_stop', 'posture.enabled',
-                  'ee_yield.proportional', 'unseen.enabled'}
+                  'ee_yield.proportional', 'unseen.enabled', 'unseen.occlusion'}
     assert va.variant_overrides('full', everything, {}) == (
         True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True,
                'ee_yield.links': True, 'obstacles.min_points': 5,
                'ssm.evade_in_stop': False, 'posture.enabled': True,
-               'ee_yield.proportional': True, 'unseen.enabled': True})
+               'ee_yield.proportional': True, 'unseen.enabled': True,
+               'unseen.occlusion': True})
     assert va.variant_overrides('full_evade', everything, {})[1]['ssm.evade_in_stop'] is True
     assert va.variant_overrides('none', everything, {})[0] is False
     # a layer the controller does not have is off already; a variant that needs it fails
