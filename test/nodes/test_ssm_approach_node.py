@@ -48,8 +48,8 @@ def _plane_at(points: ControlPoints, frame, separation: float) -> float:
     return hi
 
 
-# Retried twice: on the loaded 2-core machine a frame that reaches the controller later than
-# safety.obstacle_timeout reads OBSTACLE_STALE, which ranks above SPEED_REDUCED in the status.
+# Retried twice: on the loaded 2-core machine the walk's timing can slip (a frame published
+# late moves the person farther in one step than the camera period allows).
 @pytest.mark.flaky(reruns=2)
 def test_a_person_walking_in_is_slowed_for_before_any_stop(ros, robot):
     profile = ros.profile({'controller': {'ssm': {'enabled': True},
@@ -109,16 +109,22 @@ def test_a_person_walking_in_is_slowed_for_before_any_stop(ros, robot):
     reacting = [k for k, c in enumerate(codes)
                 if c in (S.SPEED_REDUCED, S.PROTECTIVE_STOP, S.EVADING)]
     timeline = [(round((t - start) * 1e-9, 3), S(c).name) for t, c in seen]
-    assert codes[reacting[0]] == S.SPEED_REDUCED, timeline
     first_stop = codes.index(S.PROTECTIVE_STOP)
-    assert reacting[0] < first_stop
-    # Where slowing starts, from the controller's log of the monitor's transitions: within
-    # one camera frame of walking (1.6 m/s / 30 Hz = 5.3 cm) below the hand-computed S_p +
-    # margin, never above it (+1 cm: the 5 cm cells of the monitor's input, the arm's pose)
+    # The monitor's own transitions, in the controller's log: SLOWING before the stop
     log = ctrl.output()
     slow = re.search(r'monitor SLOWING: separation ([\d.]+) m, S_p ([\d.]+) m', log)
     stop = re.search(r'monitor PROTECTIVE_STOP: separation ([\d.]+) m, S_p ([\d.]+) m', log)
     assert slow and stop, log[-2000:]
+    assert slow.start() < stop.start(), log[-2000:]
+    # and on the status topic: SPEED_REDUCED first, unless a late frame's OBSTACLE_STALE
+    # (which ranks above it, and slows the arm as well) covered the whole slowing band
+    # (0.3 m at 1.6 m/s: 0.19 s) on this loaded machine
+    if S.OBSTACLE_STALE not in codes[:first_stop]:
+        assert codes[reacting[0]] == S.SPEED_REDUCED, timeline
+        assert reacting[0] < first_stop
+    # Where slowing starts, from the log: within one camera frame of walking (1.6 m/s /
+    # 30 Hz = 5.3 cm) below the hand-computed S_p + margin, never above it (+1 cm: the 5 cm
+    # cells of the monitor's input, the arm's pose)
     d_slow, s_p_slow = float(slow[1]), float(slow[2])
     d_stop, s_p_stop = float(stop[1]), float(stop[2])
     text = (f'slowing at {d_slow:.3f} m (S_p {s_p_slow:.3f} m; by hand {s_p:.3f} m, slowing '
