@@ -4,6 +4,7 @@ tracking, the watchdogs, faults, forged packets, robot restarts, hold and clampi
 from __future__ import annotations
 
 from collections.abc import Callable
+import contextlib
 import math
 import signal
 import socket
@@ -58,8 +59,12 @@ def find(msg: DiagnosticArray, name: str) -> dict[str, str] | None:
 
 def wait_diag(diag, name: str, predicate: Callable[[dict], bool] = lambda v: True,
               timeout: float = 20.0, what: str = '') -> dict[str, str]:
-    msg = diag.wait(lambda m: (v := find(m, name)) is not None and predicate(v), timeout,
-                    what or f'{name} diagnostics')
+    try:
+        msg = diag.wait(lambda m: (v := find(m, name)) is not None and predicate(v), timeout,
+                        what or f'{name} diagnostics')
+    except TimeoutError as exc:  # say what the node last reported
+        last = next((v for m in reversed(diag.messages) if (v := find(m, name))), None)
+        raise TimeoutError(f'{exc}; the last {name} status: {last}') from None
     return find(msg, name)
 
 
@@ -299,8 +304,14 @@ def test_loss_reordering_and_duplicates_are_survived_and_accounted_exactly(ros):
 
 
 def newest_host_packet(sock: socket.socket) -> tuple[int, int]:
-    """(host nonce, newest sequence number) of the bridge's packets waiting on ``sock``
-    (blocks up to 0.5 s for the first)."""
+    """(host nonce, newest sequence number) of the bridge's packets, from one that arrives
+    after the call (blocks up to 0.5 s for it). What was queued before is dropped: a socket
+    that overflowed while the test waited holds only packets older than the bridge's echo
+    window (the kernel drops the newer ones)."""
+    sock.settimeout(0.0)
+    with contextlib.suppress(BlockingIOError):
+        while True:
+            sock.recvfrom(2048)
     sock.settimeout(0.5)
     newest = None
     while True:
