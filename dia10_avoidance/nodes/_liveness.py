@@ -17,7 +17,9 @@ publishes none:
 A node that dia10-bringup started again after a death (``DIA10_RESTARTED`` set in its
 environment) and whose streaming input has had a matched publisher for
 ``inputs.exit_when_deaf`` seconds without ever delivering a message came up deaf: it logs
-why and exits with code 3 (:data:`EXIT_DEAF`), and bringup starts it once more. Fast DDS
+why, naming the nodes that publish that input, and exits with code 3 (:data:`EXIT_DEAF`);
+bringup starts it once more, and restarts those publishers too when it comes up deaf to
+them twice in a row (the file ``DIA10_DEAF_REPORT`` names, set by bringup). Fast DDS
 sometimes matches a restarted participant and never delivers to it, over shared memory and
 over UDP alike (docs/transport.md); a new process is heard.
 
@@ -29,8 +31,11 @@ threads) count through :func:`note`, called after each successful take.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
+import json
 import os
+from pathlib import Path
 import threading
 import time
 from typing import Any
@@ -57,6 +62,20 @@ class InputCount:
 
 
 EXIT_DEAF = 3  # exit code of a restarted node that came up deaf
+DEAF_REPORT = 'DIA10_DEAF_REPORT'  # a file for the deaf input's topic and its writers
+
+
+def deaf_writers(node: Node, topic: str) -> list[str]:
+    """The fully qualified names of the nodes that publish ``topic`` (from discovery)."""
+    try:
+        infos = node.get_publishers_info_by_topic(topic)
+    except Exception:
+        return []
+    names = set()
+    for info in infos:
+        ns = info.node_namespace.rstrip('/')
+        names.add(f'{ns}/{info.node_name}')
+    return sorted(names)
 RESTARTED = 'DIA10_RESTARTED'  # set by dia10-bringup in the environment of a restarted node
 
 
@@ -188,11 +207,19 @@ class InputWatch:
             return states
 
     def _exit_deaf(self, topic: str, publishers: int) -> None:
-        """End this restarted process, which came up deaf, so that bringup starts it again."""
+        """End this restarted process, which came up deaf, so that bringup starts it again;
+        the publishing nodes are named in the log and in the file ``DIA10_DEAF_REPORT``
+        names (set by bringup), which restarts them too when this happens again."""
         if getattr(self.node, 'exit_code', 0) == EXIT_DEAF:
             return
+        writers = deaf_writers(self.node, topic)
+        report = os.environ.get(DEAF_REPORT)
+        if report:
+            with contextlib.suppress(OSError):
+                Path(report).write_text(json.dumps({'topic': topic, 'writers': writers}))
         self.node.get_logger().fatal(
-            f'input {topic} has had {publishers} matched publisher(s) for more than '
+            f'input {topic} has had {publishers} matched publisher(s) '
+            f'({", ".join(writers) or "unnamed"}) for more than '
             f'{self.deaf_after:g} s and has delivered nothing since this restart: this '
             f'process came up deaf; exiting with code {EXIT_DEAF} to be started again')
         self.node.exit_code = EXIT_DEAF

@@ -109,6 +109,23 @@ class ProcessGroup:
             return False
         return True
 
+    def end(self, proc: subprocess.Popen) -> int | None:
+        """End one process of the group as :meth:`stop` ends them all (SIGINT, then
+        SIGTERM, then SIGKILL); its exit code."""
+        started = next(s for s in self.started if s.proc is proc)
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            if not self._alive(started):
+                break
+            if sig != signal.SIGINT:
+                self.say(f'{started.name} still running: sending {signal.Signals(sig).name}')
+            self._signal(started, sig)
+            deadline = time.monotonic() + self.shutdown_timeout
+            while time.monotonic() < deadline and self._alive(started):
+                time.sleep(0.02)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=5.0)
+        return proc.returncode
+
     def stop(self, reason: str = '') -> dict[str, int | None]:
         """End every process: SIGINT, then SIGTERM, then SIGKILL; their exit codes."""
         running = [s for s in self.started if self._alive(s)]

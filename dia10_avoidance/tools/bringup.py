@@ -17,7 +17,9 @@ each. With ``bringup.restarts`` (or ``--restarts N``) above 0, a node that dies 
 (who, the exit code or the signal, its last lines) and started again while the others keep
 running, up to N restarts in all; the death after that stops every node. A restarted node
 that comes up deaf (an input matched but never delivered, ``inputs.exit_when_deaf``) exits
-with code 3 and is started again, which counts as a restart. Once its nodes
+with code 3 and is started again, which counts as a restart; when it comes up deaf to the
+same topic twice in a row, the nodes that publish it are restarted with it (each counts).
+Once its nodes
 have stopped, bringup removes the Fast DDS shared-memory files that killed processes left
 in /dev/shm (docs/transport.md). The exit code is 0 when every node ended with 0, 1 when
 one failed (the report names it), 2 for a bad profile or a node that is not installed. The
@@ -33,9 +35,11 @@ import importlib.util
 import json
 import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 from typing import Any
 
@@ -46,7 +50,7 @@ from dia10_avoidance.core.config.resources import resolve, share_dir
 from dia10_avoidance.core.config.schema import ConfigError
 
 from ..nodes._fastdds import large_data_env, remove_stale_shm
-from ..nodes._liveness import EXIT_DEAF, RESTARTED
+from ..nodes._liveness import DEAF_REPORT, EXIT_DEAF, RESTARTED
 from ._processes import ProcessGroup
 
 PACKAGE = 'dia10_avoidance'
@@ -114,11 +118,16 @@ class Child:
     """One node process whose output is copied to ours, each line prefixed with its name."""
 
     def __init__(self, launch: NodeLaunch, argv: list[str], width: int, colour: str | None,
-                 lock: threading.Lock, group: ProcessGroup, restarted: bool = False) -> None:
+                 lock: threading.Lock, group: ProcessGroup, restarted: bool = False,
+                 report: Path | None = None) -> None:
         self.name = launch.name
+        self.report = report if restarted else None  # where it names what it was deaf to
         env = dict(os.environ)
         if restarted:  # a restarted node that comes up deaf exits to be started again
             env[RESTARTED] = '1'  # (nodes/_liveness.py)
+            if self.report is not None:
+                self.report.unlink(missing_ok=True)
+                env[DEAF_REPORT] = str(self.report)
         env.setdefault('PYTHONUNBUFFERED', '1')
         env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
         large_data_env(env, launch.executable)  # its Fast DDS profile (nodes/_fastdds.py)
@@ -165,6 +174,9 @@ class Bringup:
         self.deaf: dict[str, int] = {}  # node name -> exits of a restart that came up deaf
         self.dead: list[Child] = []  # processes that died and were replaced
         self.interrupted: set[str] = set()  # nodes still running when the stop began
+        self.writer_restarts: dict[str, int] = {}  # node name -> restarts for a deaf reader
+        self._deaf_streak: dict[str, tuple[str, int]] = {}  # reader -> (topic, deaf exits)
+        self._reports = Path(tempfile.mkdtemp(prefix='dia10_bringup_'))
         self._wake = threading.Event()
 
     def say(self, text: str) -> None:
@@ -210,9 +222,13 @@ class Bringup:
     def _died(self, k: int, child: Child, code: int) -> None:
         """Log who died and why; start it again while restarts are left, else stop."""
         why = (f'killed by {signal.Signals(-code).name}' if code < 0 else f'exit code {code}')
+        writers: list[int] = []
         if code == EXIT_DEAF:
             why += ': it came up deaf to an input after its restart'
             self.deaf[child.name] = self.deaf.get(child.name, 0) + 1
+            writers = self._deaf_writers(child)
+        else:
+            self._deaf_streak.pop(child.name, None)
         child.finish_output()
         last = ' | '.join(child.tail[-3:]) or '(no output)'
         used = sum(self.restarts.values())
@@ -226,17 +242,57 @@ class Bringup:
         self.say(f'{child.name} died ({why}); restarting it ({used + 1} of '
                  f'{self.config.restarts}), the other nodes keep running. Its last lines: '
                  f'{last}')
+        self._start_again(k, child)
+        for w in writers:  # what it is deaf to lives on the writer's side: start that anew
+            used = sum(self.restarts.values())
+            writer = self.children[w]
+            if used >= self.config.restarts:
+                self.say(f'not restarting {writer.name}, which {child.name} is deaf to: no '
+                         f'restart left ({used} of {self.config.restarts} used)')
+                break
+            self.restarts[writer.name] = self.restarts.get(writer.name, 0) + 1
+            self.writer_restarts[writer.name] = self.writer_restarts.get(writer.name, 0) + 1
+            self.say(f'restarting {writer.name} too ({used + 1} of {self.config.restarts}): '
+                     f'{child.name} came up deaf to its {self._deaf_streak[child.name][0]} '
+                     'twice in a row')
+            self.group.end(writer.proc)
+            writer.finish_output()
+            self._start_again(w, writer)
+        if writers:
+            self._deaf_streak.pop(child.name, None)
+
+    def _start_again(self, k: int, child: Child) -> None:
         width = max(len(c.name) for c in self.children)
         colour = _COLOURS[k % len(_COLOURS)] if self.colour else None
         self.children[k] = Child(child.launch, child.argv, width, colour, self.lock,
-                                 self.group, restarted=True)
+                                 self.group, restarted=True,
+                                 report=self._reports / f'{child.name}.deaf.json')
         self.dead.append(child)
         self.say(f'started {child.name} again (pid {self.children[k].proc.pid})')
+
+    def _deaf_writers(self, child: Child) -> list[int]:
+        """The children to restart with a reader that came up deaf: the nodes publishing
+        what it was deaf to, once it has come up deaf to the same topic twice in a row (a
+        new reader did not cure it)."""
+        try:
+            report = json.loads(child.report.read_text()) if child.report else {}
+        except (OSError, ValueError):
+            report = {}
+        topic = str(report.get('topic', ''))
+        before, times = self._deaf_streak.get(child.name, ('', 0))
+        times = times + 1 if topic and topic == before else 1
+        self._deaf_streak[child.name] = (topic, times)
+        if times < 2:
+            return []
+        names = {str(w).rsplit('/', 1)[-1] for w in report.get('writers', ())}
+        return [k for k, c in enumerate(self.children)
+                if c.name in names and c.name != child.name]
 
     def _stop_all(self) -> None:
         # the nodes this stop interrupts: their exit is its doing, not their failure
         self.interrupted = {c.name for c in self.children if c.poll() is None}
         self.group.stop(self.stop_reason or 'shutdown')
+        shutil.rmtree(self._reports, ignore_errors=True)
         for child in self.children:
             child.finish_output()
         if self.dead or any(c.proc.returncode and c.proc.returncode < 0
@@ -262,6 +318,7 @@ class Bringup:
         print(json.dumps({'profile': str(self.path), 'stopped_by': self.stop_reason,
                           'exit_codes': results, 'failed': sorted(failed),
                           'restarts': self.restarts, 'deaf_exits': self.deaf,
+                          'writer_restarts': self.writer_restarts,
                           'ok': not failed}, sort_keys=True),
               flush=True)
         return EXIT_FAILED if failed else 0

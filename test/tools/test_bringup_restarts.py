@@ -82,3 +82,37 @@ def test_only_files_whose_lock_nobody_holds_are_stale(tmp_path: Path):
     assert {p.name for p in stale_shm_files(tmp_path)} == {  # the holders are gone now
         'fastrtps_fedcba9876543210', 'fastrtps_fedcba9876543210_el', 'fastrtps_port7413',
         'fastrtps_port7413_sl', 'sem.fastrtps_port7413_mutex'}
+
+
+@pytest.mark.ros
+def test_a_reader_deaf_twice_to_a_topic_gets_its_writer_restarted_too(ros, tmp_path):
+    """sim_camera without a robot publishes no image, so a restarted depth_ingest is matched
+    to it and hears nothing: a deaf restart. Twice in a row to the same topic, and bringup
+    restarts the writer as well, naming it from the reader's report."""
+    profile = tmp_path / 'profile.yaml'
+    profile.write_text(yaml.safe_dump({
+        'bringup': {'ros__parameters': {'nodes': ['sim_camera', 'depth_ingest'],
+                                        'restarts': 4}},
+        '/**': {'ros__parameters': {'inputs': {'silent_timeout': 0.5,
+                                               'exit_when_deaf': 1.0}}}}))
+    proc = NodeProcess(MODULE, [str(profile)], ros.env, tmp_path / 'bringup.log')
+    try:
+        wait_until(lambda: _pids(proc.output(), 'depth_ingest'), 60.0, 'depth_ingest')
+        camera = _pids(proc.output(), 'sim_camera')[-1]
+        os.kill(_pids(proc.output(), 'depth_ingest')[-1], signal.SIGKILL)
+        wait_until(lambda: 'restarting sim_camera too' in proc.output(), 120.0,
+                   'the writer restarted')
+        wait_until(lambda: len(_pids(proc.output(), 'sim_camera')) == 2, 30.0,
+                   'sim_camera started again')
+        assert _pids(proc.output(), 'sim_camera')[-1] != camera
+        assert proc.alive()
+    finally:
+        proc.stop()
+    text = proc.output()
+    assert text.count('it came up deaf to an input after its restart') >= 2
+    assert re.search(r'restarting sim_camera too \(\d of 4\): depth_ingest came up deaf to '
+                     r'its /\S+ twice in a row', text), text[-3000:]
+    assert '(/sim_camera)' in text  # the reader named its writer in its log
+    summary = json.loads(text.strip().splitlines()[-1])
+    assert summary['writer_restarts'] == {'sim_camera': 1}
+    assert summary['deaf_exits']['depth_ingest'] >= 2
