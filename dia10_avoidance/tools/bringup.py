@@ -242,8 +242,10 @@ class Bringup:
         self.say(f'{child.name} died ({why}); restarting it ({used + 1} of '
                  f'{self.config.restarts}), the other nodes keep running. Its last lines: '
                  f'{last}')
-        self._start_again(k, child)
-        for w in writers:  # what it is deaf to lives on the writer's side: start that anew
+        # What it is deaf to lives on the writer's side: end the writers first, so that the
+        # new reader meets only new writers, then start them all again.
+        ended = []
+        for w in writers:
             used = sum(self.restarts.values())
             writer = self.children[w]
             if used >= self.config.restarts:
@@ -257,6 +259,9 @@ class Bringup:
                      'twice in a row')
             self.group.end(writer.proc)
             writer.finish_output()
+            ended.append((w, writer))
+        self._start_again(k, child)
+        for w, writer in ended:
             self._start_again(w, writer)
         if writers:
             self._deaf_streak.pop(child.name, None)

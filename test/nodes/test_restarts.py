@@ -12,8 +12,9 @@ docs/transport.md). After each restart:
   hear the new publisher, and the chain carries data end to end again).
 Freshness (how fast the data comes on a loaded machine) is not judged here. A restart that
 comes up deaf (Fast DDS matched it but delivers nothing; docs/transport.md) exits on its
-own after ``inputs.exit_when_deaf`` and bringup starts it once more: the check follows the
-node to its newest process, and such extra restarts are counted and printed apart.
+own after ``inputs.exit_when_deaf`` and bringup starts it once more (and, the second time
+in a row, the node that publishes what it is deaf to): the check follows every node to its
+newest process, and such extra restarts are counted and printed apart.
 
 Each start removes the data segments that killed processes left in /dev/shm; once bringup
 has stopped, no file of a killed process is left (a file is a dead process's when no
@@ -100,7 +101,10 @@ def _hearing(inputs: Inputs, before: dict[str, dict[str, int]],
     for node in LISTENING:
         if pids and inputs.pid(node) != pids[node]:
             if log is not None and inputs.pid(node) == _pid(log, node):
-                pids[node] = inputs.pid(node)  # started again after a deaf exit
+                # started again after a deaf exit, or as the writer of a deaf reader: a new
+                # process counts from zero
+                pids[node] = inputs.pid(node)
+                before[node] = {}
             return False
         now = inputs.received(node)
         if not now or any(p < 1 for p in inputs.publishers(node).values()):
@@ -131,10 +135,11 @@ def test_each_node_killed_and_restarted_hears_every_topic_again(ros, tmp_path: P
         bringup.stop(signal.SIGINT, timeout=30.0)
     assert bringup.proc.returncode == 0, bringup.output()[-3000:]
     summary = json.loads(bringup.output().strip().splitlines()[-1])
-    deaf = summary['deaf_exits']
-    print('restarts that came up deaf and were started once more:', deaf)
-    assert {n: summary['restarts'].get(n, 0) - deaf.get(n, 0) for n in NODES} == \
-        dict.fromkeys(NODES, RESTARTS), summary
+    deaf, writers = summary['deaf_exits'], summary['writer_restarts']
+    print('restarts that came up deaf and were started once more:', deaf,
+          '; writers restarted with a reader deaf to them:', writers)
+    assert {n: summary['restarts'].get(n, 0) - deaf.get(n, 0) - writers.get(n, 0)
+            for n in NODES} == dict.fromkeys(NODES, RESTARTS), summary
     # Stopped, bringup leaves no shared-memory file of a killed process behind.
     stale = set(stale_shm_files())
     left = sorted(str(p) for _, p in left_by_dead if p in stale)
