@@ -72,8 +72,8 @@ def deaf_writers(node: Node, topic: str) -> list[str]:
     except Exception:
         return []
     names = set()
-    for info in infos:
-        ns = info.node_namespace.rstrip('/')
+    for info in infos:  # a node whose graph information has not arrived is named
+        ns = info.node_namespace.rstrip('/')  # _NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_
         names.add(f'{ns}/{info.node_name}')
     return sorted(names)
 RESTARTED = 'DIA10_RESTARTED'  # set by dia10-bringup in the environment of a restarted node

@@ -290,8 +290,13 @@ class Bringup:
         if times < 2:
             return []
         names = {str(w).rsplit('/', 1)[-1] for w in report.get('writers', ())}
-        return [k for k, c in enumerate(self.children)
-                if c.name in names and c.name != child.name]
+        found = [k for k, c in enumerate(self.children)
+                 if c.name in names and c.name != child.name]
+        if not found:  # a process deaf to everything hears no node names either
+            self.say(f'{child.name} came up deaf to {topic} twice in a row, and its writers '
+                     f'are not known by name ({", ".join(sorted(names)) or "none named"}): '
+                     'only the reader is restarted')
+        return found
 
     def _stop_all(self) -> None:
         # the nodes this stop interrupts: their exit is its doing, not their failure
