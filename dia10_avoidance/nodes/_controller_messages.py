@@ -17,7 +17,6 @@ from dia10_avoidance.core.control.controller import ControlOutput
 from dia10_avoidance.core.control.loop_timing import loop_timing
 from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.control.status import ControllerStatus, flag_names
-from dia10_avoidance.core.perception.seen_volume import SeenVolume, frustum_edges
 
 LEVEL = {
     ControllerStatus.NORMAL: DiagnosticStatus.OK,
@@ -98,19 +97,18 @@ def cycle_values(out: ControlOutput | None, values: dict[str, object]) -> tuple[
 
 
 def control_markers(out: ControlOutput, radii: np.ndarray, base_frame: str, stamp: Time,
-                    pause: Callable[[], None], seen: SeenVolume | None = None) -> MarkerArray:
+                    pause: Callable[[], None],
+                    seen_edges: np.ndarray | None = None) -> MarkerArray:
     """Control spheres, nearest-obstacle vectors, the repulsive velocity and the reference
-    point of one cycle, and the edges of the cameras' seen volume that the yield and the
-    escape keep the arm in (``seen``, with ``unseen.enabled``); ``pause`` is called between
-    the pieces of the work."""
+    point of one cycle, and the edges (k x 2 x 3, :func:`seen_volume_edges`) of the
+    cameras' seen volume that the yield and the escape keep the arm in (with
+    ``unseen.enabled``); ``pause`` is called between the pieces of the work."""
     markers = MarkerArray()
-    if seen is not None:
+    if seen_edges is not None:
         frusta = Marker(ns='seen_volume', id=0, type=Marker.LINE_LIST, action=Marker.ADD)
         frusta.scale.x = 0.004
         frusta.color = ColorRGBA(r=0.6, g=0.6, b=0.6, a=0.8)
-        for f in seen.frusta:
-            for a, b in frustum_edges(f):
-                frusta.points += [to_point(a), to_point(b)]
+        frusta.points = [to_point(p) for p in seen_edges.reshape(-1, 3)]
         markers.markers.append(frusta)
     # One SPHERE_LIST per sphere radius (a list has one scale).
     for marker_id, r in enumerate(np.unique(radii)):

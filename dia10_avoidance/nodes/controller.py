@@ -57,6 +57,7 @@ from dia10_avoidance.core.control.inputs import capture_time
 from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.model.kinematics import quaternion_to_matrix
 from dia10_avoidance.core.model.loading import load_robot
+from dia10_avoidance.core.perception.seen_volume import seen_volume_edges
 from dia10_avoidance.io.messages import (
     JointPicker,
     MessageError,
@@ -109,6 +110,9 @@ class Controller(Node):
         self.ctrl = ReactiveController(model, cfg, robot_cfg.sphere_spacing, q_template,
                                        monitor_input=monitor_input(cfg))
         self.picker = JointPicker(robot_cfg.controlled_joints)
+        # the seen volume's edges for the markers: fixed, so drawn from one computation
+        self._seen_edges = (None if self.ctrl.unseen is None
+                            else seen_volume_edges(self.ctrl.unseen.volume))
         self.period = 1.0 / cfg.rate_hz
         sys.setswitchinterval(_SWITCH_INTERVAL)
 
@@ -384,10 +388,9 @@ class Controller(Node):
             return
         self._yield_until = time.monotonic() + _YIELD_BUDGET
         self._yield_to_loop()
-        guard = self.ctrl.unseen
         markers = control_markers(out, self.ctrl.points.radii, self.base_frame,
                                   self.get_clock().now().to_msg(), self._yield_to_loop,
-                                  None if guard is None else guard.volume)
+                                  self._seen_edges)
         self._yield_to_loop()
         self.marker_pub.publish(markers)
 

@@ -160,7 +160,7 @@ class ReactiveController:
         self.stop = (StopStage(cfg, self.separation, self.limiter, self.limits, self.period)
                      if self.separation is not None else None)
         self.posture = posture_objective(cfg.posture, robot, self.n)
-        self.unseen: UnseenGuard | None = None  # unseen_space.py (U1-U2)
+        self.unseen: UnseenGuard | None = None  # unseen_space.py (U1-U5)
         if cfg.unseen.enabled and cfg.unseen.camera_positions:
             self.set_seen_volume(seen_volume_of(cfg.unseen))
         self.intake = ObstacleIntake(cfg, self.tracker, self.separation is not None,
@@ -350,10 +350,10 @@ class ReactiveController:
         ref = self._advance_reference(frame, speed, dt, not fields.avoiding and speed >= 1.0)
         f_r = None if fields.ee is None else fields.ee.f_r
         if self.unseen is not None and self.unseen.occluder_cell > 0.0 \
-                and seen is not self._occluding:  # (V4): once per obstacle set
+                and seen is not self._occluding:  # (V4): merged once per set, when used
             self._occluding = seen
-            self.unseen.set_occluders(None if seen is None or not len(seen)
-                                      else seen.index.padded[:-1], frame)
+            self.unseen.observe(None if seen is None or not len(seen)
+                                else seen.index.padded[:-1])
         escaped = None
         if self.escape is not None:
             step = self.escape.step(f_r, seen, frame.tool_position, t)

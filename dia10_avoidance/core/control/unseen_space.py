@@ -64,7 +64,9 @@ def seen_volume_of(cfg: Any) -> SeenVolume:
 
 
 class UnseenGuard:
-    """(U1-U2) for one seen volume."""
+    """(U1-U5) for one seen volume. The constraints are built once per control frame (the
+    yield and the escape share them), the occluders once per obstacle set, and only in a
+    cycle that asks for a limit."""
 
     def __init__(self, volume: SeenVolume, radii: np.ndarray, margin: float, horizon: float,
                  damping: float = 0.05, occluder_cell: float = 0.0,
@@ -79,6 +81,8 @@ class UnseenGuard:
         self.occluder_cell = float(occluder_cell)  # 0: the frusta alone
         self.occluder_min_distance = float(occluder_min_distance)
         self.occluders: np.ndarray | None = None  # ball centres (m x 3), set_occluders()
+        self._pending: np.ndarray | None = None  # obstacle points not merged yet, observe()
+        self._built: tuple[ControlFrame, np.ndarray | None, np.ndarray] | None = None
 
     @property
     def occluder_radius(self) -> float:
@@ -100,6 +104,18 @@ class UnseenGuard:
             if occluders.shape[0] == 0:
                 occluders = None
         self.occluders = occluders
+        self._pending = None
+        self._built = None
+
+    def observe(self, points: np.ndarray | None) -> None:
+        """A new obstacle set: its points (k x 3) become the occluders (:meth:`set_occluders`)
+        when a limit is next asked for, with that cycle's frame. Ignored when occlusion is
+        off."""
+        if self.occluder_cell <= 0.0:
+            return
+        self.occluders = None
+        self._pending = None if points is None or len(points) == 0 else points
+        self._built = None
 
     def occluders_of(self, points: np.ndarray | None) -> np.ndarray | None:
         """The occluder balls' centres (m x 3) of obstacle points (k x 3): the centres of
@@ -142,25 +158,19 @@ class UnseenGuard:
                                                    / speeds[out], 1.0))))
         return w
 
-    def scale(self, frame: ControlFrame, w: np.ndarray | None) -> float:
-        """lambda of (U2) in [0, 1] for the tool velocity ``w`` (3,) m/s at ``frame``."""
-        if w is None:
-            return 1.0
-        w = np.asarray(w, dtype=float)
-        if not np.any(w):
-            return 1.0
-        rows, allowed = self._constraints(frame)
-        if rows is None:
-            return 1.0
-        speeds = rows @ w
-        out = speeds > 0.0
-        if not out.any():
-            return 1.0
-        return float(min(1.0, np.min(allowed[out] / speeds[out])))
-
     def _constraints(self, frame: ControlFrame) -> tuple[np.ndarray | None, np.ndarray]:
         """(U1) as rows a_i (k x 3) and bounds b_i (k,): a_i . w <= b_i for the guarded
-        points, a_i = (J_p^+)^T J_i^T n_i; None when no point is within the margin."""
+        points, a_i = (J_p^+)^T J_i^T n_i; None when no point is within the margin. Built
+        once per frame."""
+        if self._pending is not None:
+            self.set_occluders(self._pending, frame)
+        if self._built is not None and self._built[0] is frame:
+            return self._built[1], self._built[2]
+        rows, allowed = self._build(frame)
+        self._built = (frame, rows, allowed)
+        return rows, allowed
+
+    def _build(self, frame: ControlFrame) -> tuple[np.ndarray | None, np.ndarray]:
         points = np.vstack([frame.centres, frame.tool_position[None]])
         parts = self.volume.boundaries(points, self.occluders, self.occluder_radius)
         h, normal = parts[0]

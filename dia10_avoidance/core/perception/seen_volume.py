@@ -117,6 +117,13 @@ def frustum_edges(frustum: Frustum) -> np.ndarray:
     return np.array([[c[a], c[b]] for a, b in _EDGES])
 
 
+def seen_volume_edges(volume: SeenVolume) -> np.ndarray:
+    """The edges of every frustum of ``volume`` (12 per camera, k x 2 x 3, base frame, m)."""
+    if not volume.frusta:
+        return np.zeros((0, 2, 3))
+    return np.concatenate([frustum_edges(f) for f in volume.frusta])
+
+
 @dataclass(frozen=True)
 class SeenVolume:
     """The union of the cameras' frusta (V1)."""

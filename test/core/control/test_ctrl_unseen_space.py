@@ -30,26 +30,35 @@ def camera_in_front(tool, behind):
                                   0.3, 1.0 + behind)])
 
 
-def test_the_scale_is_one_far_from_the_boundary_and_zero_beyond_it(robot, profile):
+def test_a_push_far_from_the_boundary_passes_and_none_leads_out_beyond_it(robot, profile):
     ctrl = controller(robot, profile)
     frame = Sim(ctrl).step().frame
     tool = frame.tool_position
     radii = ctrl.points.radii
-    far = UnseenGuard(camera_in_front(tool, 5.0), radii, 0.15, 0.5)  # everything well seen
-    assert far.scale(frame, np.array([-0.3, 0.0, 0.0])) == 1.0
-    near = UnseenGuard(camera_in_front(tool, 0.05), radii, 0.15, 0.5)
     back = np.array([-0.3, 0.0, 0.0])
-    # the arm behind the tool is already unseen: it may not go farther out
-    assert near.scale(frame, back) == 0.0
+    far = UnseenGuard(camera_in_front(tool, 5.0), radii, 0.15, 0.5)  # everything well seen
+    np.testing.assert_array_equal(far.limit(frame, back), back)
+    # the arm behind the tool is already unseen: whatever is left of the push moves no
+    # guarded point farther out
+    near = UnseenGuard(camera_in_front(tool, 0.05), radii, 0.15, 0.5)
+    rows, allowed = near._constraints(frame)
+    assert rows is not None and (allowed == 0.0).any()
+    out = near.limit(frame, back)
+    assert np.all(rows[allowed == 0.0] @ out <= 1e-9)
+    assert np.linalg.norm(out) < np.linalg.norm(back)
     # a point 0.1 m inside moves out at most 0.1 / 0.5 m/s: a slow push passes, a fast one
-    # is scaled to that speed
+    # is held to (U1)
     inside = UnseenGuard(camera_in_front(tool, 5.0), radii, 10.0, 0.5)
     h, _ = inside.volume.boundary(np.vstack([frame.centres, tool[None]]))
     assert (h - inside.radii > 0.0).all()
-    fast = inside.scale(frame, np.array([0.0, 0.0, 50.0]))
-    assert 0.0 < fast < 1.0
-    assert inside.scale(frame, np.array([0.0, 0.0, 1e-4])) == 1.0
-    assert near.scale(frame, None) == 1.0 and near.scale(frame, np.zeros(3)) == 1.0
+    rows, allowed = inside._constraints(frame)
+    fast = np.array([0.0, 0.0, 50.0])
+    held = inside.limit(frame, fast)
+    assert np.all(rows @ held <= allowed + 1e-9) and 0.0 < np.linalg.norm(held) < 50.0
+    slow = np.array([0.0, 0.0, 1e-4])
+    np.testing.assert_array_equal(inside.limit(frame, slow), slow)
+    assert near.limit(frame, None) is None
+    np.testing.assert_array_equal(near.limit(frame, np.zeros(3)), np.zeros(3))
 
 
 def test_the_yield_does_not_take_the_tool_out_of_view(robot, profile):
@@ -106,8 +115,11 @@ def test_the_limit_takes_out_only_what_crosses(robot, profile):
         assert np.all(rows @ out <= allowed + 1e-9)
         if np.all(rows @ w <= allowed):
             np.testing.assert_allclose(out, w)  # nothing crossed: unchanged
-        elif np.linalg.norm(out) > 0.2 * np.linalg.norm(w) * guard.scale(frame, w):
-            kept += 1
+        else:  # (U2) alone would scale the whole push by lambda
+            speeds = rows @ w
+            up = speeds > 0.0
+            scale = min(1.0, float(np.min(allowed[up] / speeds[up])))
+            kept += np.linalg.norm(out) > 0.2 * np.linalg.norm(w) * scale
     assert kept > 0  # the projection keeps more than the scale alone would
     assert guard.limit(frame, None) is None
 
@@ -167,3 +179,25 @@ def test_only_obstacles_away_from_the_arm_cast_shadows(robot, profile):
     assert np.linalg.norm(guard.occluders[0] - far) <= guard.occluder_radius
     guard.set_occluders(near[None], frame)
     assert guard.occluders is None
+
+
+def test_the_guard_builds_once_per_frame_and_merges_a_new_set_only_when_asked(robot, profile):
+    ctrl = controller(robot, profile)
+    sim = Sim(ctrl)
+    frame = sim.step().frame
+    tool = frame.tool_position
+    guard = UnseenGuard(camera_in_front(tool, 5.0), ctrl.points.radii, 10.0, 0.5,
+                        occluder_cell=0.1, occluder_min_distance=1.0)
+    first = guard._constraints(frame)
+    assert guard._constraints(frame)[0] is first[0]  # the escape and the yield share it
+    person = blob(tool + np.array([0.6, 0.0, 0.0]), n=200, radius=0.1)
+    guard.observe(person + np.array([1.2, 0.0, 0.0]))  # 1.8 m out: beyond D_o
+    assert guard.occluders is None  # nothing merged until a limit is asked for
+    again = guard._constraints(frame)
+    assert guard.occluders is not None and again[0] is not first[0]
+    later = sim.step().frame
+    assert guard._constraints(later)[0] is not again[0]  # a new frame: built anew
+    off = UnseenGuard(camera_in_front(tool, 5.0), ctrl.points.radii, 10.0, 0.5)
+    off.observe(person)
+    off._constraints(frame)
+    assert off.occluders is None  # occlusion off: observe is ignored

@@ -11,6 +11,7 @@ from dia10_avoidance.core.perception.seen_volume import (
     Frustum,
     SeenVolume,
     frustum_edges,
+    seen_volume_edges,
     shadow_boundary,
 )
 
@@ -88,6 +89,10 @@ def test_a_frustum_has_twelve_edges_between_its_corners():
     for a, b in edges:
         assert min(np.linalg.norm(corners - a, axis=1)) < 1e-12
         assert min(np.linalg.norm(corners - b, axis=1)) < 1e-12
+    # a volume's edges are its frusta's, in order; none without cameras
+    both = seen_volume_edges(SeenVolume.of([KINECT, KINECT]))
+    np.testing.assert_array_equal(both, np.concatenate([edges, edges]))
+    assert seen_volume_edges(SeenVolume.of([])).shape == (0, 2, 3)
 
 
 def _ray_passes_ball(c: np.ndarray, x: np.ndarray, o: np.ndarray, rho: float) -> bool:
