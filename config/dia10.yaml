@@ -109,6 +109,9 @@ controller:
       evade_range: 1.0           # m
       evade_speed: 0.8           # m/s (the joint velocity limits still apply)
       monitor_range: 3.0         # m
+      reach_over: false          # true: allow for an arm reaching on out of the view (needs
+      reach_over_distance: 0.85  # m    the cameras of controller.unseen)
+      reach_over_margin: 0.1     # m
     topics:
       command: forward_velocity_controller/commands
       joint_states: joint_states

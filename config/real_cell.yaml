@@ -83,6 +83,8 @@ controller:
     ssm:                         # ISO/TS 15066: slow down, protective stop below S_p
       enabled: true              # measure T_r, T_s and S_s on your robot and set them
       evade_in_stop: false       # the standard's protective stop: to rest within stop_time
+      reach_over: true           # an arm may reach on beyond where its body leaves the view
+                                 # (docs/escape_and_ssm.md R1-R2; the cameras of unseen above)
     goal_position: [0.816, 0.656, 1.337]     # p0 of Experiment 1
     goal_orientation: [0.0, 0.0, 0.0, 1.0]
     realtime_priority: 50        # SCHED_FIFO for the loop (callbacks at 49); grant rtprio (limits.conf)

@@ -101,6 +101,10 @@ class Controller(Node):
             raise ConfigError('unseen.camera_positions', [],
                               'at least one camera (x y z, with camera_rpys and '
                               'camera_intrinsics) when unseen.enabled')
+        if cfg.ssm.enabled and cfg.ssm.reach_over and not cfg.unseen.camera_positions:
+            raise ConfigError('unseen.camera_positions', [],
+                              'at least one camera (x y z, with camera_rpys and '
+                              'camera_intrinsics) when ssm.reach_over')
         self.cfg: ControllerConfig = cfg
         self.base_frame = robot_cfg.base_frame
         model = load_robot(robot_cfg)

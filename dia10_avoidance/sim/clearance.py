@@ -97,7 +97,15 @@ def approach_speed(before: CapsuleSet, after: CapsuleSet, people: CapsuleSet,
     while the robot moves from ``before`` to ``after`` in ``dt`` s with the people held
     still: max_ij (d_ij(before) - d_ij(after)) / dt over every pair, the robot's own
     motion toward each person (0 when nothing approaches or nobody is there)."""
+    speeds = approach_speeds(before, after, people, dt)
+    return float(speeds.max()) if len(speeds) else 0.0
+
+
+def approach_speeds(before: CapsuleSet, after: CapsuleSet, people: CapsuleSet,
+                    dt: float) -> np.ndarray:
+    """Per person capsule (k,): the largest speed (m/s, >= 0) at which any robot capsule
+    approaches it over the step, as :func:`approach_speed` (zeros when dt <= 0)."""
     if not len(people.radii) or dt <= 0.0:
-        return 0.0
+        return np.zeros(len(people.radii))
     closing = capsule_distances(before, people) - capsule_distances(after, people)
-    return max(0.0, float(closing.max()) / dt)
+    return np.maximum(closing.max(axis=0), 0.0) / dt

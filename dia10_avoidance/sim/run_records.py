@@ -15,19 +15,26 @@ from .series import Series
 class StopWatch:
     """During PROTECTIVE_STOP: the largest speed at which any robot part approaches any
     person, from the true geometry (clearance.approach_speed), per cycle; over the whole
-    stop and once its stopping time has passed (the braking done)."""
+    stop, once its stopping time has passed (the braking done), and toward the people a
+    camera first saw farther away than the monitor's slowing distance (S_p + margin for an
+    unknown person and the arm at rest): only for those could the arm have slowed before
+    it had to stop, so only their approach while braking is a fault of the monitor."""
 
     def __init__(self) -> None:
-        self.speeds: list[tuple[float, float]] = []  # (speed, s since the stop began)
+        # (speed, s since the stop began, speed toward the people seen in time)
+        self.speeds: list[tuple[float, float, float]] = []
 
-    def note(self, speed: float, stopped_for: float) -> None:
-        self.speeds.append((speed, stopped_for))
+    def note(self, speed: float, stopped_for: float, foreseen: float | None = None) -> None:
+        self.speeds.append((speed, stopped_for, speed if foreseen is None else foreseen))
 
     def summary(self, dt: float, stop_time: float) -> dict[str, Any]:
         return {'duration_s': len(self.speeds) * dt,
-                'max_approach_speed_m_s': max((v for v, _ in self.speeds), default=0.0),
+                'max_approach_speed_m_s': max((v for v, _, _ in self.speeds), default=0.0),
                 'max_approach_speed_after_stop_time_m_s': max(
-                    (v for v, since in self.speeds if since > stop_time + 1e-9), default=0.0)}
+                    (v for v, since, _ in self.speeds if since > stop_time + 1e-9),
+                    default=0.0),
+                'max_approach_speed_seen_in_time_m_s': max(
+                    (f for _, _, f in self.speeds), default=0.0)}
 
 
 AT_REST = 0.01  # rad/s: an arm with every joint slower than this is at rest (dia10-eval too)

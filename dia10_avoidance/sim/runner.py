@@ -58,8 +58,9 @@ from dia10_avoidance.core.perception.cloud_fusion import CloudFusion
 from dia10_avoidance.core.perception.depth_projection import depth_image
 from dia10_avoidance.core.perception.occlusion import filter_with_shadows
 from dia10_avoidance.core.perception.seen_volume import Frustum, SeenVolume
+from dia10_avoidance.core.safety.ssm import protective_separation
 
-from .clearance import approach_speed, capsule_distances
+from .clearance import approach_speeds, capsule_distances
 from .core_objects import (
     build_body_filter,
     build_controller,
@@ -71,6 +72,7 @@ from .core_objects import (
 )
 from .depth_render import Capsule, robot_primitives
 from .metrics import summarise
+from .people import PARTS
 from .run_records import StopWatch, contact_split, fill_skipped, percentiles, record_cycle
 from .scenario import Scenario
 from .series import Series, json_clean
@@ -205,12 +207,20 @@ class ScenarioRunner:
                               'a single camera (as cloud_filter allows them)')
         self.static = scenario.static_primitives()
         self.people = scenario.people
+        # per person capsule: the true clearance (m) of that person when a camera first saw
+        # any part of them (NaN: not yet seen), against the monitor's slowing distance for
+        # an unknown person and the arm at rest (run_records.StopWatch)
+        self._parts = len(PARTS)
+        self._first_seen = np.full(len(self.people.labels), np.nan)
+        ssm = scenario.section('controller').ssm
+        self.slowing_distance = protective_separation(None, 0.0, ssm).total + ssm.slow_margin
         self._static_depth = [r.render(self.static) for r in self.renderers]
         self.period = 1.0 / scenario.section('controller').rate_hz
         self.logs = {c.name: CameraLog() for c in self.cameras}
         self.frusta = [Frustum(c.model, c.extrinsics, c.noise.min_range, c.noise.max_range)
                        for c in self.cameras]
-        if scenario.section('controller').unseen.enabled:  # the scenario's own cameras
+        if scenario.section('controller').unseen.enabled or self.ctrl.reaches_over:
+            # the scenario's own cameras, for the guard and the monitor's reach-over
             self.ctrl.set_seen_volume(SeenVolume.of(self.frusta))
         # per frame: (capture time, camera index, each person capsule's visibility share,
         # each person capsule's true clearance to the robot)
@@ -270,8 +280,20 @@ class ScenarioRunner:
             return
         state = self.perception_model.compute(q, jacobians=False)
         gap = capsule_distances(capsules(self.perception_model.shapes, state), caps).min(axis=0)
-        self.visibility.append((t_c, index,
-                                capsule_visibility(self.frusta[index], depth, caps), gap))
+        vis = capsule_visibility(self.frusta[index], depth, caps)
+        self.visibility.append((t_c, index, vis, gap))
+        if len(vis) == len(self._first_seen):  # each person's first sighting
+            per = self._parts
+            for p in range(len(vis) // per):
+                part = slice(p * per, (p + 1) * per)
+                if np.isnan(self._first_seen[part][0]) and (vis[part] > 0.0).any():
+                    self._first_seen[part] = float(gap[part].min())
+
+    def _seen_in_time(self) -> np.ndarray:
+        """Per person capsule: whether a camera first saw that person farther away than the
+        monitor's slowing distance (the arm could slow before it had to stop)."""
+        with np.errstate(invalid='ignore'):
+            return self._first_seen > self.slowing_distance
 
     def _perceive(self, index: int, t_c: float, q: np.ndarray) -> tuple[tuple, float]:
         w = time.perf_counter()
@@ -360,8 +382,9 @@ class ScenarioRunner:
                 self.q[model.ctrl_q] = drive.step(t + dt, dt)
                 if stopping:
                     after = capsules(shapes, model.compute(self.q, jacobians=False))
-                    stop.note(approach_speed(before, after, self.people.capsules(t), dt),
-                              out.ssm.stopped_for)
+                    speeds = approach_speeds(before, after, self.people.capsules(t), dt)
+                    stop.note(float(speeds.max(initial=0.0)), out.ssm.stopped_for,
+                              float(speeds[self._seen_in_time()].max(initial=0.0)))
             frames.finish()
         if ran < limit:
             series, evaluated = series.truncate(ran), evaluated[:ran]

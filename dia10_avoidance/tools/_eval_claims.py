@@ -2,7 +2,11 @@
 
   (a) full (the protective stop a stop, as the standard has it): no contact while the arm
       moves, and during PROTECTIVE_STOP no robot part approaches a person faster than
-      0.01 m/s (contact with the arm at rest is listed apart); full_evade (the opt-in
+      0.01 m/s: once the stopping time has passed, toward anyone; while braking, toward
+      anyone a camera first saw farther away than the monitor's slowing distance (S_p +
+      margin, unknown speed, arm at rest), for whom the arm could have slowed first.
+      Contact with the arm at rest, and braking toward someone first seen nearer (a cell
+      whose cameras do not cover the approach), are listed apart; full_evade (the opt-in
       evasion): no contact at all;
   (b) paper_escape, every scenario whose approach speed is at most 0.5 m/s and whose
       approaching body part (the person part of the least clearance) a camera saw for at
@@ -46,6 +50,7 @@ def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     full = [r for r in rows if r['variant'] == 'full']
     evade = [r for r in rows if r['variant'] == 'full_evade']
     fails_a = []
+    braking_late = []  # braking toward someone first seen inside the slowing distance
     for r in full:
         moving = r.get('contact_moving_s') or 0.0
         if moving > 0.0:
@@ -53,12 +58,19 @@ def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
                 f"contact while the arm moved, {moving:.3f} s, from {r['first_contact_s']:.2f} s, "
                 f"{r['robot_part']} / {r['person_part']}")})
         stop = r.get('stop_approach_m_s')
-        if stop is not None and stop > CLAIM_STOP_SPEED:
-            after = r.get('stop_approach_after_stop_time_m_s')
+        in_time = r.get('stop_approach_seen_in_time_m_s')
+        after = r.get('stop_approach_after_stop_time_m_s')
+        worst = max([v for v in (in_time, after) if v is not None], default=None)
+        if in_time is None and after is None:
+            worst = stop  # a row without the split: the whole stop counts
+        if worst is not None and worst > CLAIM_STOP_SPEED:
             fails_a.append({'scenario': r['scenario'], 'why': (
-                f'a robot part approached a person at {stop:.3f} m/s during PROTECTIVE_STOP '
-                f'(> {CLAIM_STOP_SPEED} m/s; once the stopping time had passed: '
-                f"{'-' if after is None else format(after, '.3f')} m/s)")})
+                f'a robot part approached a person at {worst:.3f} m/s during PROTECTIVE_STOP '
+                f'(> {CLAIM_STOP_SPEED} m/s; toward people seen before the slowing distance: '
+                f"{'-' if in_time is None else format(in_time, '.3f')} m/s, once the stopping "
+                f"time had passed: {'-' if after is None else format(after, '.3f')} m/s)")})
+        elif stop is not None and stop > CLAIM_STOP_SPEED:
+            braking_late.append(f"{r['scenario']} ({stop:.3f} m/s)")
     for r in evade:
         if r['collision']:
             fails_a.append({'scenario': r['scenario'], 'variant': 'full_evade', 'why': (
@@ -69,10 +81,12 @@ def check_claims(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     # not the claim, a diagnostic: contacts with the arm at rest (a person reaching into a
     # stopped arm, which the standard allows)
     a = _claim('full: no contact while the arm moves, no approach faster than '
-               f'{CLAIM_STOP_SPEED} m/s in a protective stop; full_evade: no contact',
+               f'{CLAIM_STOP_SPEED} m/s in a protective stop (braking: toward people seen '
+               'before the slowing distance); full_evade: no contact',
                full + evade, fails_a,
                contact_at_rest=[r['scenario'] for r in full if r['collision']
-                                and not (r.get('contact_moving_s') or 0.0) > 0.0])
+                                and not (r.get('contact_moving_s') or 0.0) > 0.0],
+               braking_toward_late_sighting=braking_late)
     return {'a': a, 'b': _claim_b(rows), 'c': _claim_c(full), 'd': _claim_d(rows)}
 
 
@@ -147,6 +161,10 @@ def format_claims(claims: Mapping[str, Any]) -> str:
         if key == 'a' and c.get('contact_at_rest'):
             lines.append('    (not the claim) full, contact with the arm at rest in: '
                          + ', '.join(c['contact_at_rest']))
+        if key == 'a' and c.get('braking_toward_late_sighting'):
+            lines.append('    (not the claim) full, braking toward someone first seen inside '
+                         'the slowing distance (the cameras do not cover the approach): '
+                         + ', '.join(c['braking_toward_late_sighting']))
         if key == 'b' and c.get('not_seen'):
             lines.append('    not applicable (approaching part not seen long enough): '
                          + ', '.join(c['not_seen']))

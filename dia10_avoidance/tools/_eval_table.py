@@ -44,12 +44,14 @@ def table_rows(rows: Iterable[Mapping[str, Any]]) -> list[list[str]]:
 
 
 def _stop(r: Mapping[str, Any]) -> str:
-    """The fastest approach of a robot part to a person during PROTECTIVE_STOP, over the
-    whole stop and (after /) once the stopping time had passed; '-': no stop."""
+    """The fastest approach of a robot part to a person during PROTECTIVE_STOP: over the
+    whole stop, toward the people seen in time to slow first, and once the stopping time
+    had passed (whole/in time/after); '-': no stop."""
     whole, after = r.get('stop_approach_m_s'), r.get('stop_approach_after_stop_time_m_s')
     if whole is None:
         return '-'
-    return f'{whole:.3f}/{number(after, ".3f")}'
+    return (f'{whole:.3f}/{number(r.get("stop_approach_seen_in_time_m_s"), ".3f")}/'
+            f'{number(after, ".3f")}')
 
 
 def _mm(value: float | None) -> str:
@@ -107,6 +109,8 @@ def row_from_summary(summary: Mapping[str, Any], variant: str, scenario: str,
         'stop_approach_m_s': _stop_figure(summary, 'max_approach_speed_m_s'),
         'stop_approach_after_stop_time_m_s': _stop_figure(
             summary, 'max_approach_speed_after_stop_time_m_s'),
+        'stop_approach_seen_in_time_m_s': _stop_figure(
+            summary, 'max_approach_speed_seen_in_time_m_s'),
         'max_position_error_m': summary['position_error']['max'],
         'finish_time_s': summary['task']['finish_time_s'],
         'status_fraction': summary['status_fraction'],

@@ -36,7 +36,7 @@ VARIANTS: dict[str, tuple[bool, dict[str, Any]]] = {
                             'obstacles.min_points': 5, **TASK_KEEPING}),
     'full': (True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True,
                     'ee_yield.links': True, 'obstacles.min_points': 5,
-                    'ssm.evade_in_stop': False, **TASK_KEEPING}),
+                    'ssm.evade_in_stop': False, 'ssm.reach_over': True, **TASK_KEEPING}),
     'full_evade': (True, {'escape.enabled': True, 'ssm.enabled': True,
                           'ee_yield.enabled': True, 'ee_yield.links': True,
                           'obstacles.min_points': 5, 'ssm.evade_in_stop': True,

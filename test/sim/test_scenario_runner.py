@@ -182,11 +182,13 @@ def test_the_stop_figures_tell_braking_from_after_it():
 
     watch = StopWatch()
     for k, speed in enumerate([0.09, 0.05, 0.0, 0.0, 0.004]):
-        watch.note(speed, 0.1 * k)  # braking for 0.3 s, then at rest
+        # braking for 0.3 s, then at rest; toward people seen in time at most 0.002 m/s
+        watch.note(speed, 0.1 * k, min(speed, 0.002))
     out = watch.summary(0.1, 0.3)
     assert out['duration_s'] == pytest.approx(0.5)
     assert out['max_approach_speed_m_s'] == 0.09
     assert out['max_approach_speed_after_stop_time_m_s'] == 0.004
+    assert out['max_approach_speed_seen_in_time_m_s'] == 0.002
 
 
 def test_the_overrun_measures_a_finish_after_the_duration():
@@ -213,3 +215,22 @@ def test_the_overrun_measures_a_finish_after_the_duration():
                               base.source)
     stays = run_scenario(near).summary  # the operator stands by the arm for 30 s
     assert stays['overrun_s'] == 0.0 and not stays['task']['finished']
+
+
+def test_each_person_is_first_seen_at_the_clearance_of_their_first_frame():
+    """The runner keeps, per person, the true clearance when a camera first saw any part of
+    them; the stop figures toward people "seen in time" count only those first seen beyond
+    the monitor's slowing distance (S_p for an unknown person and the arm at rest, plus
+    the margin: 1.02 + 0.3 m with the shipped figures)."""
+    base = load_scenario(SHORT)
+    sc = scenario_from_dict({**base.document, 'duration': 0.3}, str(SHORT))
+    runner = ScenarioRunner(sc)
+    assert runner.slowing_distance == pytest.approx(1.32, abs=1e-9)
+    runner.run()
+    first = next(f for f in runner.visibility if (f[2] > 0.0).any())
+    np.testing.assert_allclose(runner._first_seen, first[3].min())
+    # the operator stands by the arm from the start: first seen well inside 1.32 m
+    assert runner._first_seen[0] < 1.32
+    assert not runner._seen_in_time().any()
+    runner._first_seen[:] = 1.5
+    assert runner._seen_in_time().all()

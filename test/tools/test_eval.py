@@ -100,11 +100,12 @@ def test_suite_reaches_close_no_faster_than_the_walking_speed(path):
 def test_variant_overrides_are_gated_by_the_controller_keys():
     everything = {'escape.enabled', 'ssm.enabled', 'ee_yield.enabled', 'ee_yield.links',
                   'obstacles.min_points', 'ssm.evade_in_stop', 'posture.enabled',
-                  'ee_yield.proportional', 'unseen.enabled', 'unseen.occlusion'}
+                  'ee_yield.proportional', 'unseen.enabled', 'unseen.occlusion',
+                  'ssm.reach_over'}
     assert va.variant_overrides('full', everything, {}) == (
         True, {'escape.enabled': True, 'ssm.enabled': True, 'ee_yield.enabled': True,
                'ee_yield.links': True, 'obstacles.min_points': 5,
-               'ssm.evade_in_stop': False, 'posture.enabled': True,
+               'ssm.evade_in_stop': False, 'ssm.reach_over': True, 'posture.enabled': True,
                'ee_yield.proportional': True, 'unseen.enabled': True,
                'unseen.occlusion': True})
     assert va.variant_overrides('full_evade', everything, {})[1]['ssm.evade_in_stop'] is True
@@ -163,11 +164,13 @@ def test_occlusion_shadows_for_paper_escape_with_one_camera():
 
 def _row(scenario, variant, speed=0.3, clearance=0.2, collision=False, leave=5.0,
          recover=1.0, seen=1.0, finish=10.0, margin=0.5, limit_share=0.0, moving=None,
-         stop=None):
+         stop=None, in_time='stop', after='stop'):
     return {'scenario': scenario, 'variant': variant, 'approach_speed_m_s': speed,
             'collision': collision, 'contact_time_s': 0.4 if collision else 0.0,
             'contact_moving_s': (0.4 if collision else 0.0) if moving is None else moving,
-            'stop_approach_m_s': stop, 'stop_approach_after_stop_time_m_s': stop,
+            'stop_approach_m_s': stop,
+            'stop_approach_seen_in_time_m_s': stop if in_time == 'stop' else in_time,
+            'stop_approach_after_stop_time_m_s': stop if after == 'stop' else after,
             'first_contact_s': 3.0 if collision else None,
             'deepest_overlap_m': 0.02 if collision else 0.0, 'min_clearance_m': clearance,
             'min_clearance_time_s': 3.1, 'robot_part': 'arm_left_link_7_t_0',
@@ -179,7 +182,7 @@ def _row(scenario, variant, speed=0.3, clearance=0.2, collision=False, leave=5.0
 
 
 def test_claims_pass():
-    rows = [_row('a', 'full', 1.6, 0.01, stop=0.0),
+    rows = [_row('a', 'full', 1.6, 0.01, stop=0.12, in_time=0.0, after=0.0),
             _row('b', 'full', 0.3, -0.02, recover=3.0, collision=True, moving=0.0),
             _row('a', 'full_evade', 1.6, 0.05),
             _row('a', 'paper_escape', 1.6, -0.05, collision=True, recover=None),
@@ -192,6 +195,9 @@ def test_claims_pass():
     assert claims['a']['result'] == 'PASS' and claims['a']['scenarios'] == ['a', 'b', 'a']
     assert claims['a']['contact_at_rest'] == ['b']
     assert 'at rest in: b' in cl.format_claims(claims)
+    # braking toward someone first seen inside the slowing distance: listed, not failed
+    assert claims['a']['braking_toward_late_sighting'] == ['a (0.120 m/s)']
+    assert 'first seen inside the slowing distance' in cl.format_claims(claims)
     assert claims['b']['result'] == 'PASS' and claims['b']['scenarios'] == ['b', 'c']
     assert claims['b']['not_seen'] == ['d (p/lower_arm_right seen 0.29 s)']
     assert claims['c']['result'] == 'PASS' and claims['c']['scenarios'] == ['a', 'b']
@@ -202,16 +208,21 @@ def test_claims_pass():
 def test_claims_fail_with_the_reason():
     rows = [_row('a', 'full', 1.6, -0.01, collision=True), _row('b', 'full', stop=0.0),
             _row('i', 'full', stop=0.02), _row('j', 'full_evade', collision=True, moving=0.0),
+            _row('k', 'full', stop=0.05, in_time=0.0, after=0.03),
+            _row('l', 'full', stop=0.05, in_time=0.04, after=0.0),
             _row('b', 'paper_escape', 0.5, 0.149), _row('c', 'paper_escape', 0.3, 0.3),
             _row('e', 'full', recover=3.01), _row('f', 'full', recover=None, finish=None),
             _row('g', 'paper', margin=0.09), _row('h', 'paper', limit_share=0.05)]
     claims = cl.check_claims(rows)
     assert claims['a']['result'] == 'FAIL'
     a = claims['a']['failures']
-    assert [f['scenario'] for f in a] == ['a', 'i', 'j']
+    assert [f['scenario'] for f in a] == ['a', 'i', 'k', 'l', 'j']
     assert 'while the arm moved' in a[0]['why'] and 'link_7_t' in a[0]['why']
     assert '0.020 m/s during PROTECTIVE_STOP' in a[1]['why']
-    assert a[2]['why'].startswith('full_evade: contact')  # the evasion: no contact at all
+    # at rest too slowly after the stopping time, or braking toward someone seen in time
+    assert '0.030 m/s during PROTECTIVE_STOP' in a[2]['why']
+    assert '0.040 m/s during PROTECTIVE_STOP' in a[3]['why']
+    assert a[4]['why'].startswith('full_evade: contact')  # the evasion: no contact at all
     b = claims['b']
     assert b['result'] == 'FAIL'
     assert [f['scenario'] for f in b['failures']] == ['b']
@@ -271,7 +282,9 @@ def test_table_cells():
     assert len(cells) == len(tb.COLUMNS)
     stop = tb.COLUMNS.index('stop v (m/s)')
     assert tb.table_rows([{**r, 'stop_approach_m_s': 0.1176,
-                           'stop_approach_after_stop_time_m_s': 0.0}])[0][stop] == '0.118/0.000'
+                           'stop_approach_seen_in_time_m_s': 0.0012,
+                           'stop_approach_after_stop_time_m_s': 0.0}])[0][stop] == \
+        '0.118/0.001/0.000'
     recover = tb.COLUMNS.index('recover (s)')
     assert tb.table_rows([{**r, 'time_to_recover_s': None}])[0][recover] == 'never'
     assert tb.table_rows([{**r, 'leave_time_s': None}])[0][recover] == '-'

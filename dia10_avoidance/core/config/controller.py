@@ -315,6 +315,17 @@ class ControllerSsmConfig(SsmConfig):
         3.0, 'obstacle points up to this far from the robot count for the separation; '
         'farther away the separation reads as clear (keep it above S_p + slow_margin at '
         'the unknown person speed)', low=0.1, high=20.0, unit='m')
+    reach_over: bool = param(
+        False, "where a person leaves the cameras' view through its top or a side, an arm "
+        'may go on unseen: the separation of each robot point is at most its distance to '
+        'such a cut point less reach_over_distance, and never less than its depth inside '
+        'the view (docs/escape_and_ssm.md R1-R2; needs the cameras of controller.unseen)')
+    reach_over_distance: float = param(
+        0.85, 'how far an arm reaches beyond the point where its body leaves the view '
+        "(850 mm: ISO 13855's intrusion distance C for an arm)", low=0.0, high=3.0, unit='m')
+    reach_over_margin: float = param(
+        0.1, "obstacle points closer than this to the view's boundary are where a body "
+        'leaves it', low=0.0, low_open=True, high=1.0, unit='m')
 
 
 @dataclass(frozen=True)

@@ -76,6 +76,7 @@ from dia10_avoidance.core.model.kinematics import RobotModel, quaternion_to_matr
 from dia10_avoidance.core.model.reach import unreachable
 from dia10_avoidance.core.perception.seen_volume import SeenVolume
 from dia10_avoidance.core.safety.escape_stage import EscapeStage
+from dia10_avoidance.core.safety.reach_over import ReachOver
 from dia10_avoidance.core.safety.separation_stage import SeparationStage
 from dia10_avoidance.core.safety.stop_stage import StopStage
 from dia10_avoidance.core.safety.tracking import ObstacleTracker
@@ -161,10 +162,10 @@ class ReactiveController:
                      if self.separation is not None else None)
         self.posture = posture_objective(cfg.posture, robot, self.n)
         self.unseen: UnseenGuard | None = None  # unseen_space.py (U1-U5)
-        if cfg.unseen.enabled and cfg.unseen.camera_positions:
-            self.set_seen_volume(seen_volume_of(cfg.unseen))
         self.intake = ObstacleIntake(cfg, self.tracker, self.separation is not None,
                                      self.monitor_input)
+        if cfg.unseen.camera_positions and (cfg.unseen.enabled or self.reaches_over):
+            self.set_seen_volume(seen_volume_of(cfg.unseen))
         self._t_prev: float | None = None
         self._tau = 0.0
         self._restart = True  # restart the reference from the measured pose
@@ -178,11 +179,23 @@ class ReactiveController:
         """The cameras' seen volume that the yield and the escape keep the arm inside
         (unseen_space.py); the scenario runner sets its scenario's cameras here."""
         u = self.cfg.unseen
-        self.unseen = UnseenGuard(volume, self.points.radii, u.margin, u.horizon,
-                                  self.cfg.singularity.damping,
-                                  u.occluder_cell if u.occlusion else 0.0,
-                                  u.occluder_min_distance)
+        if u.enabled:
+            self.unseen = UnseenGuard(volume, self.points.radii, u.margin, u.horizon,
+                                      self.cfg.singularity.damping,
+                                      u.occluder_cell if u.occlusion else 0.0,
+                                      u.occluder_min_distance)
         self._occluding: ObstacleSet | None = None  # the set the guard's occluders are of
+        if self.reaches_over:  # the monitor's reach out of the view (reach_over.py)
+            s = self.cfg.ssm
+            reach = ReachOver(volume, s.reach_over_distance, s.reach_over_margin)
+            self.separation.reach_over = reach
+            self.intake.reach_over = reach
+
+    @property
+    def reaches_over(self) -> bool:
+        """Whether the monitor allows for arms reaching on out of the view (ssm.reach_over,
+        with the monitor on)."""
+        return self.separation is not None and self.cfg.ssm.reach_over
 
     @property
     def ssm(self):

@@ -13,6 +13,7 @@ from scipy.spatial import cKDTree
 
 from dia10_avoidance.core.config.controller import ControllerConfig
 from dia10_avoidance.core.control.obstacles import ObstacleSet
+from dia10_avoidance.core.safety.reach_over import ReachOver
 from dia10_avoidance.core.safety.tracking import ObstacleTracker
 
 
@@ -25,6 +26,7 @@ class ObstacleIntake:
         self.tracker = tracker
         self.separation_tree = separation_tree  # the monitor's own index (SSM on)
         self.monitor_input = monitor_input
+        self.reach_over: ReachOver | None = None  # set with the seen volume (R1)
 
     def observe(self, points: np.ndarray, t: float,
                 pause: Callable[[], None] | None = None) -> ObstacleSet:
@@ -64,8 +66,13 @@ class ObstacleIntake:
             if kept:
                 if pause is not None:
                     pause()
-                tree = cKDTree(np.vstack(kept), balanced_tree=False, compact_nodes=False)
+                monitored = np.vstack(kept)
+                tree = cKDTree(monitored, balanced_tree=False, compact_nodes=False)
                 built = replace(built, separation_tree=tree)
+                if self.reach_over is not None:  # where bodies leave the view (R1)
+                    if pause is not None:
+                        pause()
+                    built = replace(built, reach_over_tree=self.reach_over.tree(monitored))
         if self.tracker is None:
             return built
         if pause is not None:

@@ -109,6 +109,9 @@ class ObstacleSet:
     # One cKDTree over the points of the obstacles the separation monitor counts (the
     # controller builds it in observe() when SSM is on); else None.
     separation_tree: Any = field(default=None, repr=False, compare=False)
+    # A cKDTree over the monitor's points where a body leaves the cameras' view
+    # (core/safety/reach_over.py, R1), when ssm.reach_over is on and any are; else None.
+    reach_over_tree: Any = field(default=None, repr=False, compare=False)
     index: ObstacleIndex | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:

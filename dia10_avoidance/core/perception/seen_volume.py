@@ -50,6 +50,8 @@ import numpy as np
 
 from .depth_projection import CameraModel, Extrinsics
 
+FAR_FACE = 5  # Frustum.faces: the plane at the camera's greatest depth
+
 
 @dataclass(frozen=True)
 class Frustum:
@@ -80,6 +82,13 @@ class Frustum:
     def boundary(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(V2): the signed distance h (k,) m, positive inside, and the outward unit normal
         (k x 3, base frame) of the face that bounds it, for base-frame points (k x 3)."""
+        h, _, outward = self.faces(points)
+        return h, outward
+
+    def faces(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(V2) with the face that bounds each point: h (k,), the face k - 1 of (V2) (k,;
+        0-3 the image's left, right, top and bottom edges, 4 the near plane, 5 the far
+        one, FAR_FACE) and its outward unit normal (k x 3, base frame)."""
         opt = self.extrinsics.to_optical(np.asarray(points, dtype=float).reshape(-1, 3))
         m = self.model
         a_l, a_r = -m.cx / m.fx, (m.width - 1 - m.cx) / m.fx
@@ -93,7 +102,7 @@ class Frustum:
         face = np.argmin(h, axis=1)
         rows = np.arange(opt.shape[0])
         outward = -grads[face] @ self.extrinsics.rotation.T
-        return h[rows, face], outward
+        return h[rows, face], face, outward
 
     def corners(self) -> np.ndarray:
         """The 8 corners of the frustum in the base frame (near plane, then far), m."""

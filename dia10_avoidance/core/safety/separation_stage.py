@@ -42,6 +42,7 @@ from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.control.point_gradients import distance_gradients
 from dia10_avoidance.core.control.speed_profile import profile_speeds
 from dia10_avoidance.core.model.control_points import ControlFrame
+from dia10_avoidance.core.safety.reach_over import ReachOver
 from dia10_avoidance.core.safety.ssm import SsmMonitor, SsmOutput
 from dia10_avoidance.core.safety.tracking import ObstacleMotion
 
@@ -73,6 +74,7 @@ class SeparationStage:
         self.radii = np.append(radii, 0.0)  # the last query row is the tool point
         self.weights = weights
         self.points = NOTHING_MONITORED
+        self.reach_over: ReachOver | None = None  # with ssm.reach_over and the cameras (R2)
 
     def monitor(self, frame: ControlFrame, query: np.ndarray | None,
                 obstacles: ObstacleSet | None, t: float, u_prev: np.ndarray,
@@ -104,13 +106,19 @@ class SeparationStage:
             closer = dist < d_row
             d_row = np.where(closer, dist, d_row)
             nearest[closer] = points[closer]
+        if self.reach_over is not None and obstacles is not None:
+            # an arm that may go on beyond where its body leaves the view (reach_over.py)
+            d_r, cut = self.reach_over.bound(obstacles.reach_over_tree, query, reach)
+            closer = d_r < d_row
+            d_row = np.where(closer, d_r, d_row)
+            nearest[closer] = cut[closer]
         seen = np.isfinite(d_row)
         if not seen.any():
             self.points = NOTHING_MONITORED
             return self.ssm.step(t, math.inf, 0.0, 0.0)
         radii = self.radii
         toward = np.where(seen[:, None], nearest - query, 0.0)  # robot point -> obstacle
-        length = np.where(seen, d_row, 1.0)
+        length = np.linalg.norm(toward, axis=1)
         normals = toward / np.maximum(length, 1e-9)[:, None]
         gaps = np.where(seen, d_row - radii, np.inf)
         i = int(np.argmin(gaps))
