@@ -210,8 +210,7 @@ class ScenarioRunner:
         # per person capsule: the true clearance (m) of that person when a camera first saw
         # any part of them (NaN: not yet seen), against the monitor's slowing distance for
         # an unknown person and the arm at rest (run_records.StopWatch)
-        self._parts = len(PARTS)
-        self._first_seen = np.full(len(self.people.labels), np.nan)
+        self._first_seen = np.full(len(self.people.labels) // len(PARTS), np.nan)  # per person
         ssm = scenario.section('controller').ssm
         self.slowing_distance = protective_separation(None, 0.0, ssm).total + ssm.slow_margin
         self._static_depth = [r.render(self.static) for r in self.renderers]
@@ -282,18 +281,15 @@ class ScenarioRunner:
         gap = capsule_distances(capsules(self.perception_model.shapes, state), caps).min(axis=0)
         vis = capsule_visibility(self.frusta[index], depth, caps)
         self.visibility.append((t_c, index, vis, gap))
-        if len(vis) == len(self._first_seen):  # each person's first sighting
-            per = self._parts
-            for p in range(len(vis) // per):
-                part = slice(p * per, (p + 1) * per)
-                if np.isnan(self._first_seen[part][0]) and (vis[part] > 0.0).any():
-                    self._first_seen[part] = float(gap[part].min())
+        # each person's first sighting: their least gap in the first frame showing any part
+        new = np.isnan(self._first_seen) & (vis.reshape(-1, len(PARTS)) > 0.0).any(axis=1)
+        self._first_seen[new] = gap.reshape(-1, len(PARTS)).min(axis=1)[new]
 
     def _seen_in_time(self) -> np.ndarray:
         """Per person capsule: whether a camera first saw that person farther away than the
         monitor's slowing distance (the arm could slow before it had to stop)."""
         with np.errstate(invalid='ignore'):
-            return self._first_seen > self.slowing_distance
+            return np.repeat(self._first_seen > self.slowing_distance, len(PARTS))
 
     def _perceive(self, index: int, t_c: float, q: np.ndarray) -> tuple[tuple, float]:
         w = time.perf_counter()

@@ -228,9 +228,10 @@ def test_each_person_is_first_seen_at_the_clearance_of_their_first_frame():
     assert runner.slowing_distance == pytest.approx(1.32, abs=1e-9)
     runner.run()
     first = next(f for f in runner.visibility if (f[2] > 0.0).any())
-    np.testing.assert_allclose(runner._first_seen, first[3].min())
+    np.testing.assert_allclose(runner._first_seen, [first[3].min()])
     # the operator stands by the arm from the start: first seen well inside 1.32 m
     assert runner._first_seen[0] < 1.32
-    assert not runner._seen_in_time().any()
+    seen = runner._seen_in_time()
+    assert seen.shape == (len(runner.people.labels),) and not seen.any()
     runner._first_seen[:] = 1.5
     assert runner._seen_in_time().all()

@@ -317,9 +317,9 @@ class ControllerSsmConfig(SsmConfig):
         'the unknown person speed)', low=0.1, high=20.0, unit='m')
     reach_over: bool = param(
         False, "where a person leaves the cameras' view through its top or a side, an arm "
-        'may go on unseen: the separation of each robot point is at most its distance to '
-        'such a cut point less reach_over_distance, and never less than its depth inside '
-        'the view (docs/escape_and_ssm.md R1-R2; needs the cameras of controller.unseen)')
+        'may go on unseen: the separation of each robot point is at most the larger of its '
+        'distance to such a cut point less reach_over_distance and its depth inside the '
+        'view (docs/escape_and_ssm.md R1-R2; needs the cameras of controller.unseen)')
     reach_over_distance: float = param(
         0.85, 'how far an arm reaches beyond the point where its body leaves the view '
         "(850 mm: ISO 13855's intrusion distance C for an arm)", low=0.0, high=3.0, unit='m')

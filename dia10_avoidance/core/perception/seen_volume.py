@@ -171,6 +171,20 @@ class SeenVolume:
                 normal[better] = nk[better]
         return tuple(out)
 
+    def faces(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(V3) with the bounding face: per point (k x 3) the largest h of the frusta (m;
+        -inf without cameras), the face of :meth:`Frustum.faces` in that frustum (k,) and
+        its outward normal (k x 3)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        h = np.full(points.shape[0], -np.inf)
+        face = np.zeros(points.shape[0], dtype=int)
+        normal = np.zeros_like(points)
+        for f in self.frusta:
+            hf, kf, nf = f.faces(points)
+            better = hf > h
+            h[better], face[better], normal[better] = hf[better], kf[better], nf[better]
+        return h, face, normal
+
     def contains(self, points: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
         """Whether some camera sees each point (k x 3); all False without cameras."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)

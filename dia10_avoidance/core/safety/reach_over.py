@@ -56,14 +56,8 @@ class ReachOver:
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         if not len(points) or not self.volume.frusta:
             return np.zeros((0, 3))
-        best = np.full(len(points), -np.inf)
-        face = np.zeros(len(points), dtype=int)
-        up = np.zeros(len(points))
-        for f in self.volume.frusta:  # (V3): the frustum with the largest h decides
-            h, k, normal = f.faces(points)
-            better = h > best
-            best[better], face[better], up[better] = h[better], k[better], normal[better, 2]
-        return points[(best < self.margin) & (face != FAR_FACE) & (up >= DOWN)]
+        h, face, normal = self.volume.faces(points)  # the frustum that sees it best
+        return points[(h < self.margin) & (face != FAR_FACE) & (normal[:, 2] >= DOWN)]
 
     def tree(self, points: np.ndarray) -> cKDTree | None:
         """A nearest-point index of the cut points of ``points``, None when there are none."""

@@ -142,3 +142,19 @@ def test_occluders_shrink_the_seen_volume_for_every_camera():
     # without occluders, or with radius 0, the frusta alone
     np.testing.assert_array_equal(SeenVolume.of([KINECT]).boundary(behind[None], None, 0.1)[0],
                                   h0)
+
+
+def test_the_union_reports_the_face_of_the_frustum_that_sees_best():
+    """SeenVolume.faces: h and the normal as (V3), and the face index of that frustum
+    (0-3 image edges, 4 near, 5 far = FAR_FACE)."""
+    from dia10_avoidance.core.perception.seen_volume import FAR_FACE
+
+    pts = np.array([[-1.7, 0.0, 0.96],    # 3.95 m deep on the axis: the far plane
+                    [1.2, 0.0, 1.4]])     # just above the top edge at 1.05 m
+    h, face, normal = SeenVolume.of([KINECT]).faces(pts)
+    hb, nb = SeenVolume.of([KINECT]).boundary(pts)
+    np.testing.assert_allclose(h, hb)
+    np.testing.assert_allclose(normal, nb)
+    assert face[0] == FAR_FACE and face[1] in (2, 3) and normal[1, 2] > 0.5
+    h0, _, _ = SeenVolume.of([]).faces(pts)
+    assert np.isneginf(h0).all()
