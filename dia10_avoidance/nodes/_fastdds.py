@@ -11,11 +11,21 @@ participant (rclpy.init + the first node), so :func:`large_data_env` must run be
 every node's ``main()`` calls it (nodes/_runner.py), dia10-bringup and the test harness for
 every process they start, dia10-bench for itself and the nodes it starts.
 
+Discovery held to this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, as the tests, the
+demo and the benches run) is carried by the profile itself: under LOCALHOST rmw_fastrtps_cpp
+(Jazzy) appends its own shared-memory transport and a second UDPv4 transport to the
+profile's, which would put every node, the 500 Hz ones too, on shared memory. So for
+LOCALHOST the package gives the ``*_localhost.xml`` twin of the node's profile (the same
+transports, with rmw's LOCALHOST discovery written out and the sockets on 127.0.0.1) and
+asks rmw for SYSTEM_DEFAULT, under which rmw leaves the profile alone
+(:func:`hold_to_localhost`).
+
 Left alone: a profile the user chose (``FASTRTPS_DEFAULT_PROFILES_FILE`` or
 ``FASTDDS_DEFAULT_PROFILES_FILE`` set to a file that is not one of the package's), another
 RMW (``RMW_IMPLEMENTATION`` not Fast DDS), and ``DIA10_FASTDDS_PROFILE=none`` (the
 middleware's defaults). ``DIA10_FASTDDS_PROFILE=shm`` gives every node the large-data
-profile (shared memory everywhere, as before the split); ``DIA10_FASTDDS_PROFILE=<path>``
+profile (shared memory everywhere, as before the split), ``DIA10_FASTDDS_PROFILE=udp`` the
+small-data one (UDP everywhere, no file in /dev/shm); ``DIA10_FASTDDS_PROFILE=<path>``
 gives every node that file.
 
 :func:`keep_large_buffers` is the other half of moving multi-megabyte messages quickly: a
@@ -41,24 +51,59 @@ from dia10_avoidance.core.config.resources import resolve
 
 PROFILE = 'package://dia10_avoidance/config/fastdds_large_data.xml'
 SMALL_PROFILE = 'package://dia10_avoidance/config/fastdds_small_data.xml'
+LOCAL_PROFILE = 'package://dia10_avoidance/config/fastdds_large_data_localhost.xml'
+LOCAL_SMALL_PROFILE = 'package://dia10_avoidance/config/fastdds_small_data_localhost.xml'
 PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 SWITCH = 'DIA10_FASTDDS_PROFILE'
+RANGE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 # The node executables that publish or subscribe to depth images or raw clouds.
 LARGE_DATA_NODES = frozenset({'sim_camera', 'depth_ingest', 'cloud_filter', 'bag_player'})
 
 
-def profile_for(node: str | None) -> str:
+def profile_for(node: str | None, localhost: bool = False) -> str:
     """The package's profile (a package:// URI) for the node executable ``node``; None (a
-    tool, or a process that is not a node) gets the large-data one."""
-    return SMALL_PROFILE if node is not None and node not in LARGE_DATA_NODES else PROFILE
+    tool, or a process that is not a node) gets the large-data one. ``localhost``: the twin
+    that holds discovery to this host."""
+    small = node is not None and node not in LARGE_DATA_NODES
+    if localhost:
+        return LOCAL_SMALL_PROFILE if small else LOCAL_PROFILE
+    return SMALL_PROFILE if small else PROFILE
+
+
+def _files(*uris: str) -> set[str]:
+    return {str(resolve(uri)) for uri in uris}
+
+
+def wants_localhost(env: MutableMapping[str, str]) -> bool:
+    """Whether ``env`` asks for discovery on this host only, in a form the package's
+    profiles carry: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (or the older
+    ``ROS_LOCALHOST_ONLY=1``), or SYSTEM_DEFAULT with one of the package's localhost
+    profiles already set (by :func:`hold_to_localhost` in a parent process). Not with
+    ``ROS_STATIC_PEERS``: other hosts are asked for then, which rmw adds itself."""
+    if env.get('ROS_STATIC_PEERS'):
+        return False
+    if env.get(RANGE) == 'LOCALHOST' or env.get('ROS_LOCALHOST_ONLY') == '1':
+        return True
+    return (env.get(RANGE) == 'SYSTEM_DEFAULT'
+            and env.get(PROFILE_VARIABLES[0]) in _files(LOCAL_PROFILE, LOCAL_SMALL_PROFILE))
+
+
+def hold_to_localhost(env: MutableMapping[str, str]) -> None:
+    """Ask rmw for SYSTEM_DEFAULT discovery, so that it adds no transport of its own to the
+    profile; for a profile that holds discovery to this host itself (``*_localhost.xml``)."""
+    env[RANGE] = 'SYSTEM_DEFAULT'
+    env.pop('ROS_LOCALHOST_ONLY', None)
 
 
 def large_data_env(env: MutableMapping[str, str], node: str | None = None) -> str | None:
     """Point ``env`` (e.g. ``os.environ``) at the package's profile for ``node`` (its
     executable's name; None: a tool) when nothing else is chosen; returns the profile file
     in effect for Fast DDS, or None. A variable that holds one of the package's own
-    profiles (set by a parent process for itself) is replaced by the one for ``node``."""
-    ours = {str(resolve(PROFILE)), str(resolve(SMALL_PROFILE))}
+    profiles (set by a parent process for itself) is replaced by the one for ``node``.
+    Under LOCALHOST discovery the profile is the node's ``*_localhost.xml`` twin and rmw is
+    asked for SYSTEM_DEFAULT (:func:`hold_to_localhost`); a file of the user's own is given
+    the range as it is."""
+    ours = _files(PROFILE, SMALL_PROFILE, LOCAL_PROFILE, LOCAL_SMALL_PROFILE)
     for name in PROFILE_VARIABLES:
         if env.get(name) and env[name] not in ours:
             return env[name]
@@ -68,12 +113,17 @@ def large_data_env(env: MutableMapping[str, str], node: str | None = None) -> st
     choice = env.get(SWITCH, '')
     if choice.lower() == 'none':
         return None
+    localhost = wants_localhost(env)
     if choice.lower() == 'shm':
-        choice = PROFILE
-    path = str(resolve(choice or profile_for(node)))
+        choice = profile_for(None, localhost)
+    elif choice.lower() == 'udp':
+        choice = profile_for('controller', localhost)
+    path = str(resolve(choice or profile_for(node, localhost)))
     for name in PROFILE_VARIABLES[1:]:
         env.pop(name, None)
     env[PROFILE_VARIABLES[0]] = path
+    if path in _files(LOCAL_PROFILE, LOCAL_SMALL_PROFILE):
+        hold_to_localhost(env)
     return path
 
 

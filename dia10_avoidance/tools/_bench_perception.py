@@ -79,6 +79,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'the package profile config/fastdds_large_data.xml, 64 MB, which the '
                         'nodes load themselves; 0: the middleware defaults, a 0.5 MB segment, '
                         'so every larger message goes over fragmented UDP)')
+    parser.add_argument('--transports', default='package',
+                        help='comma-separated transports for the node run, each run in turn '
+                        '(--transport-rounds times, alternating): package (the package '
+                        'profiles: shared memory for images and clouds, UDP for the rest), '
+                        'udp (UDP only in every process, nothing in /dev/shm); default '
+                        'package')
+    parser.add_argument('--transport-rounds', type=int, default=1,
+                        help='runs of each transport in --transports, alternating (default 1)')
 
 
 # realistic frames -------------------------------------------------------------------------
@@ -268,7 +276,49 @@ def _node_run(profile_path: Path, changes: dict, robot, q, joints, args, topic: 
           f'{lat["dropped_frames"]} dropped', flush=True)
     return {'latency_ms': {k: lat[k] for k in ('p50', 'p99', 'mean', 'max')},
             'latency': {k: v for k, v in lat.items() if k not in ('p50', 'p99', 'mean', 'max')},
-            'latency_topic': topic, 'dropped_frames': lat['dropped_frames']}
+            'latency_topic': topic, 'dropped_frames': lat['dropped_frames'],
+            'cpu_percent': lat['cpu_percent'], 'transport': lat['transport']}
+
+
+TRANSPORTS = ('package', 'udp')
+
+
+def _transports(text: str) -> list[str]:
+    names = [t.strip() for t in text.split(',') if t.strip()]
+    bad = [t for t in names if t not in TRANSPORTS]
+    if not names or bad:
+        raise SystemExit(f'--transports: {", ".join(bad) or "empty"}: choose from '
+                         f'{", ".join(TRANSPORTS)}')
+    return names
+
+
+def _compare_transports(profile_path: Path, changes: dict, robot, q, joints, args,
+                        topic: str, first: dict) -> dict:
+    """The node run once per transport and round, alternating; ``first`` is the first
+    run (the first transport), already made."""
+    names = _transports(args.transports)
+    runs: dict[str, list[dict]] = {name: [] for name in names}
+    for k in range(max(1, args.transport_rounds)):
+        for name in names:
+            if k == 0 and name == names[0]:
+                run = first
+            else:
+                run = _node_run(profile_path, changes, robot, q, joints,
+                                argparse.Namespace(**{**vars(args), 'transport': name}), topic)
+            runs[name].append({'latency_ms': run['latency_ms'],
+                               'dropped_frames': run['dropped_frames'],
+                               'frames': run['latency']['frames'],
+                               'cpu_percent': run['cpu_percent'],
+                               'clouds_received': run['latency']['nodes']})
+    print('  transports, side by side (latency p50 / p99 ms, dropped, CPU % of a core):',
+          flush=True)
+    for name, rows in runs.items():
+        for row in rows:
+            lat = row['latency_ms']
+            print(f'    {name:8s} {lat["p50"]:7.2f} / {lat["p99"]:7.2f}  '
+                  f'{row["dropped_frames"]:4d} of {row["frames"]}  {row["cpu_percent"]}',
+                  flush=True)
+    return runs
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -291,8 +341,14 @@ def run(args: argparse.Namespace) -> dict:
     result['render_ms'] = render_times(robot, q, max(10, args.frames // 10))
     if args.latency_frames > 0:
         changes = {'method': args.method} if args.method else {}
-        result.update(_node_run(profile_path, changes, robot, q, robot_cfg.joints, args,
-                                'obstacles/monitor' if monitor else 'obstacles/points'))
+        names = _transports(args.transports)
+        topic = 'obstacles/monitor' if monitor else 'obstacles/points'
+        first = _node_run(profile_path, changes, robot, q, robot_cfg.joints,
+                          argparse.Namespace(**{**vars(args), 'transport': names[0]}), topic)
+        result.update(first)
+        if len(names) > 1 or args.transport_rounds > 1:
+            result['transports'] = _compare_transports(profile_path, changes, robot, q,
+                                                       robot_cfg.joints, args, topic, first)
         if monitor:  # the same without the monitor's output: the fields' points only
             without = _node_run(profile_path, {**changes, 'monitor_range': 0.0}, robot, q,
                                 robot_cfg.joints, args, 'obstacles/points')

@@ -22,8 +22,16 @@ import time
 
 from dia10_avoidance.core.config.resources import resolve
 
-from ..nodes._fastdds import PROFILE as FASTDDS_PROFILE
-from ..nodes._fastdds import PROFILE_VARIABLES, SWITCH, keep_large_buffers, large_data_env
+from ..nodes._fastdds import (
+    PROFILE_VARIABLES,
+    RANGE,
+    SWITCH,
+    hold_to_localhost,
+    keep_large_buffers,
+    large_data_env,
+    profile_for,
+    wants_localhost,
+)
 from ._bench_perception import RESOLUTIONS, camera_pose, percentiles, rss_mb, scene_frames
 from ._bench_ros import BenchRos
 from ._processes import ProcessGroup
@@ -51,17 +59,28 @@ def _messages(robot, q, width: int, camera: tuple):
 
 
 @contextmanager
-def _fastdds_environment(shm_segment_mb: int | None, logs: Path):
+def _fastdds_environment(shm_segment_mb: int | None, logs: Path, transport: str = 'package'):
     """This process's Fast DDS settings for the run (restored after); yields the profile
-    file the nodes and this process use."""
-    saved = {k: os.environ.get(k) for k in (*PROFILE_VARIABLES, SWITCH)}
+    file the nodes and this process use. The node run is held to this host (LOCALHOST
+    discovery, which the package's profiles carry themselves: nodes/_fastdds.py).
+    ``transport`` 'udp': every process on the small-data profile (UDP only)."""
+    saved = {k: os.environ.get(k)
+             for k in (*PROFILE_VARIABLES, SWITCH, RANGE, 'ROS_LOCALHOST_ONLY')}
     try:
-        if shm_segment_mb is not None and shm_segment_mb > 0:
+        os.environ[RANGE] = 'LOCALHOST'
+        if transport == 'udp':
+            os.environ[SWITCH] = 'udp'
+        elif shm_segment_mb is not None and shm_segment_mb > 0:
+            # the package's large-data profile (its localhost twin, which rmw is then told
+            # to leave alone) with the segment asked for
+            localhost = wants_localhost(os.environ)
             xml = logs / 'fastdds_shm.xml'
             xml.write_text(re.sub(r'<segment_size>\d+</segment_size>',
                                   f'<segment_size>{shm_segment_mb << 20}</segment_size>',
-                                  resolve(FASTDDS_PROFILE).read_text()))
+                                  resolve(profile_for(None, localhost)).read_text()))
             os.environ[PROFILE_VARIABLES[0]] = str(xml)
+            if localhost:
+                hold_to_localhost(os.environ)
         elif shm_segment_mb == 0:
             os.environ[SWITCH] = 'none'
         # this process's participant is created after this, so it reads it too; and it
@@ -75,6 +94,12 @@ def _fastdds_environment(shm_segment_mb: int | None, logs: Path):
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def cpu_seconds(pid: int | str = 'self') -> float:
+    """User + system CPU time of a process so far, s (/proc/<pid>/stat)."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 class _Probe:
@@ -162,9 +187,10 @@ def node_latency(profile_path: Path, robot, q, joint_names, args,
                            camera_pose(load_profile(profile_path)))
     positions = q[robot.joint_index(joint_names)]
     logs = Path(tempfile.mkdtemp(prefix='dia10_bench_perception_'))
-    with (_fastdds_environment(args.shm_segment_mb, logs) as fastdds_file,
+    transport = getattr(args, 'transport', 'package')
+    with (_fastdds_environment(args.shm_segment_mb, logs, transport) as fastdds_file,
           BenchRos('dia10_bench_perception') as ros, ProcessGroup() as group):
-        env = ros.env(**{k: os.environ[k] for k in (*PROFILE_VARIABLES, SWITCH)
+        env = ros.env(**{k: os.environ[k] for k in (*PROFILE_VARIABLES, SWITCH, RANGE)
                          if k in os.environ})
         for name in NODES:
             group.start(name, [sys.executable, '-m', f'dia10_avoidance.nodes.{name}',
@@ -176,10 +202,12 @@ def node_latency(profile_path: Path, robot, q, joint_names, args,
             result = _measure(probe, group, args, logs)
         finally:
             probe.stop()
-    result.update(fastdds_profile=fastdds_file, shm_segment_mb=args.shm_segment_mb)
-    print(f'  latency ({args.latency_resolution} at {args.rate:g} Hz, {result["frames"]} '
-          f'frames): p50 {result["p50"]:.2f} ms, p99 {result["p99"]:.2f} ms, dropped '
-          f'{result["dropped_frames"]}; node RSS growth {result["node_rss_growth_mb"]} MB; '
+    result.update(fastdds_profile=fastdds_file, shm_segment_mb=args.shm_segment_mb,
+                  transport=transport)
+    print(f'  latency ({transport}, {args.latency_resolution} at {args.rate:g} Hz, '
+          f'{result["frames"]} frames): p50 {result["p50"]:.2f} ms, p99 {result["p99"]:.2f} '
+          f'ms, dropped {result["dropped_frames"]}; CPU % of a core {result["cpu_percent"]}; '
+          f'node RSS growth {result["node_rss_growth_mb"]} MB; '
           f'frames per node {result["nodes"]}; processing {result["node_processing_ms"]}; '
           f'input age {result["node_input_age_ms"]}', flush=True)
     return result
@@ -194,18 +222,20 @@ def _measure(probe: _Probe, group: ProcessGroup, args, logs: Path) -> dict:
         time.sleep(0.05)
     time.sleep(1.0)  # let the pipeline settle
     counts0 = probe.counts()
-    pids = group.pids()
-    rss0 = {name: rss_mb(pid) for name, pid in pids.items()}
+    pids = {**group.pids(), 'bench': os.getpid()}  # the bench: camera and subscriber
+    rss0 = {name: rss_mb(pid) for name, pid in pids.items() if name != 'bench'}
+    cpu0, t0 = {name: cpu_seconds(pid) for name, pid in pids.items()}, time.monotonic()
     probe.record = True
     while len(probe.sent) < args.latency_frames:
         group.check(str(logs))
         time.sleep(0.05)
     probe.record = False
+    cpu1, t1 = {name: cpu_seconds(pid) for name, pid in pids.items()}, time.monotonic()
     time.sleep(1.0)  # stragglers
     probe.camera.stop()
     time.sleep(1.2)  # one more diagnostics period
     counts1 = probe.counts()
-    rss1 = {name: rss_mb(pid) for name, pid in pids.items()}
+    rss1 = {name: rss_mb(pid) for name, pid in pids.items() if name != 'bench'}
     lat = probe.latencies(args.latency_frames)
     frames = len(probe.sent[:args.latency_frames])
     diag = probe.diagnostics
@@ -217,6 +247,8 @@ def _measure(probe: _Probe, group: ProcessGroup, args, logs: Path) -> dict:
     return dict(percentiles(lat), frames=frames, resolution=args.latency_resolution,
                 rate_hz=args.rate, dropped_frames=frames - len(lat),
                 node_rss_growth_mb={k: round(rss1[k] - rss0[k], 2) for k in rss0},
+                cpu_percent={k: round(100.0 * (cpu1[k] - cpu0[k]) / (t1 - t0), 1)
+                             for k in cpu0},
                 nodes={name: {key: counts1.get(name, {}).get(key, 0)
                               - counts0.get(name, {}).get(key, 0) for key in COUNTED}
                        for name in NODES},

@@ -3,10 +3,21 @@ else was chosen (nodes/_fastdds.py)."""
 
 from __future__ import annotations
 
+import contextlib
+from pathlib import Path
 import xml.etree.ElementTree as ET
 
+import pytest
+
 from dia10_avoidance.core.config.resources import resolve
-from dia10_avoidance.nodes._fastdds import LARGE_DATA_NODES, PROFILE, SMALL_PROFILE, large_data_env
+from dia10_avoidance.nodes._fastdds import (
+    LARGE_DATA_NODES,
+    LOCAL_PROFILE,
+    LOCAL_SMALL_PROFILE,
+    PROFILE,
+    SMALL_PROFILE,
+    large_data_env,
+)
 
 NS = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
 
@@ -110,3 +121,135 @@ def test_a_node_run_as_a_module_is_known_by_its_executable(monkeypatch):
     run_as_main = type('CloudFilter', (), {'__module__': '__main__'})
     assert executable(run_as_main) == 'cloud_filter'
     assert large_data_env({}, executable(run_as_main)) == str(resolve(PROFILE))
+
+
+def _descriptors(uri: str) -> dict[str, ET.Element]:
+    root = ET.parse(resolve(uri)).getroot()
+    return {t.findtext('p:transport_id', namespaces=NS): t
+            for t in root.iterfind('p:transport_descriptors/p:transport_descriptor', NS)}
+
+
+def _builtin_addresses(uri: str, what: str) -> list[str]:
+    participant = ET.parse(resolve(uri)).getroot().find('p:participant', NS)
+    return [a.text for a in participant.iterfind(
+        f'p:rtps/p:builtin/p:{what}/p:locator/p:udpv4/p:address', NS)]
+
+
+def test_the_localhost_twins_have_their_profiles_transports_and_hold_discovery_here():
+    for base, twin in ((PROFILE, LOCAL_PROFILE), (SMALL_PROFILE, LOCAL_SMALL_PROFILE)):
+        assert _transports(twin) == _transports(base)
+        shm = [t for t in _descriptors(twin).values()
+               if t.findtext('p:type', namespaces=NS) == 'SHM']
+        base_shm = [t for t in _descriptors(base).values()
+                    if t.findtext('p:type', namespaces=NS) == 'SHM']
+        assert [t.findtext('p:segment_size', namespaces=NS) for t in shm] == \
+            [t.findtext('p:segment_size', namespaces=NS) for t in base_shm]
+        udp = [t for t in _descriptors(twin).values()
+               if t.findtext('p:type', namespaces=NS) == 'UDPv4']
+        assert len(udp) == 1
+        assert int(udp[0].findtext('p:maxInitialPeersRange', namespaces=NS)) >= 32
+        assert [a.text for a in udp[0].iterfind('p:interfaceWhiteList/p:address', NS)] == \
+            ['127.0.0.1']
+        # unicast discovery on loopback (so no multicast locator is made), loopback peers
+        assert _builtin_addresses(twin, 'metatrafficUnicastLocatorList') == ['127.0.0.1']
+        assert _builtin_addresses(twin, 'initialPeersList') == ['127.0.0.1']
+        assert _builtin_addresses(twin, 'metatrafficMulticastLocatorList') == []
+
+
+def test_localhost_discovery_gets_the_twin_and_rmw_is_told_to_leave_it_alone():
+    # rmw_fastrtps_cpp adds shared memory and a second UDP transport to any profile under
+    # LOCALHOST; under SYSTEM_DEFAULT it adds nothing.
+    env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    assert large_data_env(env, 'controller') == str(resolve(LOCAL_SMALL_PROFILE))
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+    # a child started with this environment (the harness, dia10-bringup) gets its own twin
+    child = dict(env)
+    assert large_data_env(child, 'cloud_filter') == str(resolve(LOCAL_PROFILE))
+    assert large_data_env(dict(child), 'hsc_bridge') == str(resolve(LOCAL_SMALL_PROFILE))
+    shm = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'DIA10_FASTDDS_PROFILE': 'shm'}
+    assert large_data_env(shm, 'controller') == str(resolve(LOCAL_PROFILE))
+    old = {'ROS_LOCALHOST_ONLY': '1'}
+    assert large_data_env(old, 'mock_robot') == str(resolve(LOCAL_SMALL_PROFILE))
+    assert 'ROS_LOCALHOST_ONLY' not in old
+    assert old['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+
+
+def test_other_ranges_and_a_users_file_keep_the_range_they_have(tmp_path):
+    for asked in ('SUBNET', 'SYSTEM_DEFAULT', 'OFF'):
+        env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': asked}
+        assert large_data_env(env, 'controller') == str(resolve(SMALL_PROFILE))
+        assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == asked
+    peers = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': '10.0.0.2'}
+    assert large_data_env(peers, 'controller') == str(resolve(SMALL_PROFILE))
+    assert peers['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    other = tmp_path / 'other.xml'
+    other.write_text('<profiles/>')
+    for env in ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                 'FASTRTPS_DEFAULT_PROFILES_FILE': str(other)},
+                {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                 'DIA10_FASTDDS_PROFILE': str(other)}):
+        assert large_data_env(env, 'controller') == str(other)
+        assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+
+
+def _process_tree(pid: int) -> list[int]:
+    pids, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        pids.append(p)
+        for task in Path(f'/proc/{p}/task').glob('*'):
+            with contextlib.suppress(OSError):
+                todo += [int(c) for c in (task / 'children').read_text().split()]
+    return pids
+
+
+def _open_files(pid: int) -> tuple[list[str], set[int]]:
+    """The /dev/shm files a process tree holds open, and the inodes of its sockets."""
+    shm, sockets = [], set()
+    for p in _process_tree(pid):
+        for fd in Path(f'/proc/{p}/fd').glob('*'):
+            try:
+                target = str(fd.readlink())
+            except OSError:
+                continue
+            if target.startswith('/dev/shm/'):
+                shm.append(target)
+            elif target.startswith('socket:['):
+                sockets.add(int(target[8:-1]))
+    return shm, sockets
+
+
+def _udp_addresses(inodes: set[int]) -> list[str]:
+    """The local IPv4 addresses of the UDP sockets with these inodes (/proc/net/udp)."""
+    found = []
+    for line in Path('/proc/net/udp').read_text().splitlines()[1:]:
+        fields = line.split()
+        if int(fields[9]) in inodes:
+            hex_ip = fields[1].split(':')[0]
+            found.append('.'.join(str(int(hex_ip[i:i + 2], 16)) for i in (6, 4, 2, 0)))
+    return found
+
+
+@pytest.mark.ros
+def test_under_localhost_a_500hz_node_opens_no_shared_memory_and_listens_on_loopback(ros):
+    from sensor_msgs.msg import JointState
+
+    states = ros.subscribe(JointState, 'joint_states')
+    robot = ros.start('mock_robot')
+    camera = ros.start('sim_camera')
+    states.wait(timeout=60.0)  # it runs and is heard by this process's participant
+    shm, sockets = _open_files(robot.proc.pid)
+    assert shm == [], shm
+    addresses = _udp_addresses(sockets)
+    assert addresses and set(addresses) == {'127.0.0.1'}, addresses
+    # the perception node keeps its shared memory (its data segment and its ports)
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Image
+
+    images = ros.subscribe(Image, 'camera/depth/image_raw', qos_profile_sensor_data)
+    images.wait(timeout=60.0)
+    shm, sockets = _open_files(camera.proc.pid)
+    assert any('fastrtps_port' in f for f in shm), shm
+    assert set(_udp_addresses(sockets)) == {'127.0.0.1'}
+    assert 'fastdds_small_data_localhost.xml' in robot.output()
+    assert 'fastdds_large_data_localhost.xml' in camera.output()

@@ -117,7 +117,7 @@ def test_a_restarted_node_that_comes_up_deaf_exits_to_be_started_again(ros):
     assert 'came up deaf' in proc.output()
     # run as ``python -m``, it still took the shared-memory profile of the perception nodes
     assert 'Fast DDS profile: ' in proc.output()
-    assert 'fastdds_large_data.xml' in proc.output().split('Fast DDS profile: ')[1][:300]
+    assert 'fastdds_large_data' in proc.output().split('Fast DDS profile: ')[1][:300]
 
 
 def test_a_profile_checks_the_inputs_parameters(tmp_path):
