@@ -18,7 +18,8 @@ profile's, which would put every node, the 500 Hz ones too, on shared memory. So
 LOCALHOST the package gives the ``*_localhost.xml`` twin of the node's profile (the same
 transports, with rmw's LOCALHOST discovery written out and the sockets on 127.0.0.1) and
 asks rmw for SYSTEM_DEFAULT, under which rmw leaves the profile alone
-(:func:`hold_to_localhost`).
+(:func:`hold_to_localhost`). ``DIA10_FASTDDS_LOCALHOST=rmw`` leaves LOCALHOST to rmw, as
+before the twins (for comparison).
 
 Left alone: a profile the user chose (``FASTRTPS_DEFAULT_PROFILES_FILE`` or
 ``FASTDDS_DEFAULT_PROFILES_FILE`` set to a file that is not one of the package's), another
@@ -39,6 +40,7 @@ here, a take of a 2.5 MB cloud took 2.7 ms of CPU, 0.9 ms with the buffers kept.
 from __future__ import annotations
 
 from collections.abc import MutableMapping
+import contextlib
 import ctypes
 import ctypes.util
 import fcntl
@@ -56,6 +58,7 @@ LOCAL_SMALL_PROFILE = 'package://dia10_avoidance/config/fastdds_small_data_local
 PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 SWITCH = 'DIA10_FASTDDS_PROFILE'
 RANGE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+LOCALHOST_SWITCH = 'DIA10_FASTDDS_LOCALHOST'
 # The node executables that publish or subscribe to depth images or raw clouds.
 LARGE_DATA_NODES = frozenset({'sim_camera', 'depth_ingest', 'cloud_filter', 'bag_player'})
 
@@ -79,8 +82,9 @@ def wants_localhost(env: MutableMapping[str, str]) -> bool:
     profiles carry: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (or the older
     ``ROS_LOCALHOST_ONLY=1``), or SYSTEM_DEFAULT with one of the package's localhost
     profiles already set (by :func:`hold_to_localhost` in a parent process). Not with
-    ``ROS_STATIC_PEERS``: other hosts are asked for then, which rmw adds itself."""
-    if env.get('ROS_STATIC_PEERS'):
+    ``ROS_STATIC_PEERS`` (other hosts are asked for then, which rmw adds itself), nor with
+    ``DIA10_FASTDDS_LOCALHOST=rmw`` (rmw's own LOCALHOST set-up, for comparison)."""
+    if env.get('ROS_STATIC_PEERS') or env.get(LOCALHOST_SWITCH, '').lower() == 'rmw':
         return False
     if env.get(RANGE) == 'LOCALHOST' or env.get('ROS_LOCALHOST_ONLY') == '1':
         return True
@@ -125,6 +129,63 @@ def large_data_env(env: MutableMapping[str, str], node: str | None = None) -> st
     if path in _files(LOCAL_PROFILE, LOCAL_SMALL_PROFILE):
         hold_to_localhost(env)
     return path
+
+
+_NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
+_BUFFERS = (('sendBufferSize', 'wmem_max'), ('receiveBufferSize', 'rmem_max'))
+
+
+def _kernel_limits() -> dict[str, int]:
+    limits = {}
+    for _, key in _BUFFERS:
+        with contextlib.suppress(OSError, ValueError):
+            limits[key] = int(Path(f'/proc/sys/net/core/{key}').read_text())
+    return limits
+
+
+def udp_buffer_shortfall(profile: str | None, node: str | None,
+                         limits: dict[str, int] | None = None) -> str | None:
+    """A warning for a node of images or clouds (or a tool) whose profile carries them over
+    UDP only, with socket buffers the kernel caps below what the profile asks
+    (``net.core.rmem_max`` / ``wmem_max``, read from /proc unless ``limits`` is given): a
+    640 x 480 image or cloud then overflows the receive buffer and is mostly lost (measured:
+    285-293 of 300 frames with the kernel's 208 kB). None when there is nothing to warn of
+    (a 500 Hz node, shared memory in the profile, a file that cannot be read)."""
+    if profile is None or (node is not None and node not in LARGE_DATA_NODES):
+        return None
+    try:
+        import xml.etree.ElementTree as ET
+
+        root = ET.parse(profile).getroot()
+    except (OSError, ET.ParseError):
+        return None
+    descriptors = {t.findtext(f'{_NS}transport_id'): t
+                   for t in root.iter(f'{_NS}transport_descriptor')}
+    participant = next((p for p in root.iter(f'{_NS}participant')
+                        if p.get('is_default_profile') == 'true'), None)
+    if participant is None:
+        return None
+    used = [descriptors.get(e.text) for e in participant.iter(f'{_NS}transport_id')]
+    if not used or any(t is None or t.findtext(f'{_NS}type') != 'UDPv4' for t in used):
+        return None  # shared memory (or a transport not described here) carries them
+    limits = _kernel_limits() if limits is None else limits
+    short = []
+    for t in used:
+        for field, key in _BUFFERS:
+            if key not in limits:
+                continue
+            asked = int(t.findtext(f'{_NS}{field}') or 0)
+            if asked == 0:
+                short.append(f'{field} not set: the kernel default')
+            elif asked > limits[key]:
+                short.append(f'{field} {asked} > net.core.{key} {limits[key]}')
+    if not short:
+        return None
+    return (f'the Fast DDS profile {profile} carries depth images and clouds over UDP only, '
+            f'and the socket buffers are too small for them ({"; ".join(sorted(set(short)))})'
+            ': most 640 x 480 frames will be lost. Raise the limits (sysctl -w '
+            "net.core.rmem_max=4194304 net.core.wmem_max=4194304) or use the package's "
+            'shared-memory profile (unset DIA10_FASTDDS_PROFILE)')
 
 
 # mallopt(3) parameters (glibc malloc.h)

@@ -19,7 +19,7 @@ from rclpy.node import Node
 
 from dia10_avoidance.core.config.schema import ConfigError
 
-from ._fastdds import large_data_env, remove_stale_shm
+from ._fastdds import large_data_env, remove_stale_shm, udp_buffer_shortfall
 from ._liveness import InputWatch
 
 EXIT_CONFIG = 2
@@ -67,6 +67,9 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None,
     # unless the user chose one; Fast DDS reads it when the first participant is made.
     profile = large_data_env(os.environ, executable(factory))
     print(f'[INFO] Fast DDS profile: {profile or "the middleware defaults"}', flush=True)
+    shortfall = udp_buffer_shortfall(profile, executable(factory))
+    if shortfall:
+        print(f'[WARN] {shortfall}', flush=True)
     rclpy.init(args=argv)
     node = None
     watch = None

@@ -280,10 +280,9 @@ def _node_run(profile_path: Path, changes: dict, robot, q, joints, args, topic: 
             'cpu_percent': lat['cpu_percent'], 'transport': lat['transport']}
 
 
-TRANSPORTS = ('package', 'udp')
-
-
 def _transports(text: str) -> list[str]:
+    from ._perception_nodes import TRANSPORTS
+
     names = [t.strip() for t in text.split(',') if t.strip()]
     bad = [t for t in names if t not in TRANSPORTS]
     if not names or bad:

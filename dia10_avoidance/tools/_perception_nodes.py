@@ -23,6 +23,8 @@ import time
 from dia10_avoidance.core.config.resources import resolve
 
 from ..nodes._fastdds import (
+    LOCAL_SMALL_PROFILE,
+    LOCALHOST_SWITCH,
     PROFILE_VARIABLES,
     RANGE,
     SWITCH,
@@ -63,13 +65,27 @@ def _fastdds_environment(shm_segment_mb: int | None, logs: Path, transport: str 
     """This process's Fast DDS settings for the run (restored after); yields the profile
     file the nodes and this process use. The node run is held to this host (LOCALHOST
     discovery, which the package's profiles carry themselves: nodes/_fastdds.py).
-    ``transport`` 'udp': every process on the small-data profile (UDP only)."""
-    saved = {k: os.environ.get(k)
-             for k in (*PROFILE_VARIABLES, SWITCH, RANGE, 'ROS_LOCALHOST_ONLY')}
+    ``transport`` (:data:`TRANSPORTS`): 'package' the package's profiles; 'udp' every
+    process on the small-data profile (UDP only); 'udp-4mb' the same with 4 MB socket
+    buffers (as far as net.core.rmem_max / wmem_max allow); 'rmw-localhost' the package's
+    profiles with LOCALHOST left to rmw, which adds its own transports to every node (as
+    before the localhost twins)."""
+    saved = {k: os.environ.get(k) for k in (*PROFILE_VARIABLES, SWITCH, RANGE,
+                                            LOCALHOST_SWITCH, 'ROS_LOCALHOST_ONLY')}
     try:
         os.environ[RANGE] = 'LOCALHOST'
         if transport == 'udp':
             os.environ[SWITCH] = 'udp'
+        elif transport == 'udp-4mb':
+            xml = logs / 'fastdds_udp_4mb.xml'
+            buffers = ''.join(f'<{k}>{4 << 20}</{k}>'
+                              for k in ('sendBufferSize', 'receiveBufferSize'))
+            xml.write_text(resolve(LOCAL_SMALL_PROFILE).read_text().replace(
+                '<type>UDPv4</type>', f'<type>UDPv4</type>{buffers}', 1))
+            os.environ[PROFILE_VARIABLES[0]] = str(xml)
+            hold_to_localhost(os.environ)
+        elif transport == 'rmw-localhost':
+            os.environ[LOCALHOST_SWITCH] = 'rmw'
         elif shm_segment_mb is not None and shm_segment_mb > 0:
             # the package's large-data profile (its localhost twin, which rmw is then told
             # to leave alone) with the segment asked for
@@ -94,6 +110,9 @@ def _fastdds_environment(shm_segment_mb: int | None, logs: Path, transport: str 
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+TRANSPORTS = ('package', 'udp', 'udp-4mb', 'rmw-localhost')
 
 
 def cpu_seconds(pid: int | str = 'self') -> float:
@@ -190,8 +209,8 @@ def node_latency(profile_path: Path, robot, q, joint_names, args,
     transport = getattr(args, 'transport', 'package')
     with (_fastdds_environment(args.shm_segment_mb, logs, transport) as fastdds_file,
           BenchRos('dia10_bench_perception') as ros, ProcessGroup() as group):
-        env = ros.env(**{k: os.environ[k] for k in (*PROFILE_VARIABLES, SWITCH, RANGE)
-                         if k in os.environ})
+        env = ros.env(**{k: os.environ[k] for k in (*PROFILE_VARIABLES, SWITCH, RANGE,
+                                                    LOCALHOST_SWITCH) if k in os.environ})
         for name in NODES:
             group.start(name, [sys.executable, '-m', f'dia10_avoidance.nodes.{name}',
                                '--ros-args', '--params-file', str(profile_path)], env,

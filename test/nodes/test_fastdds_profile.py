@@ -253,3 +253,30 @@ def test_under_localhost_a_500hz_node_opens_no_shared_memory_and_listens_on_loop
     assert set(_udp_addresses(sockets)) == {'127.0.0.1'}
     assert 'fastdds_small_data_localhost.xml' in robot.output()
     assert 'fastdds_large_data_localhost.xml' in camera.output()
+
+
+def test_udp_everywhere_on_request_and_its_buffers_are_checked_against_the_kernel(tmp_path):
+    from dia10_avoidance.nodes._fastdds import udp_buffer_shortfall
+
+    for localhost, expected in ((False, SMALL_PROFILE), (True, LOCAL_SMALL_PROFILE)):
+        env = {'DIA10_FASTDDS_PROFILE': 'udp'}
+        if localhost:
+            env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        path = large_data_env(env, 'cloud_filter')
+        assert path == str(resolve(expected))
+        assert _transports(expected) == ['UDPv4']
+        small = {'rmem_max': 212992, 'wmem_max': 212992}  # a stock kernel's limits
+        warning = udp_buffer_shortfall(path, 'cloud_filter', small)
+        assert warning and 'net.core.rmem_max 212992' in warning
+        assert 'net.core.wmem_max 212992' in warning and 'sysctl' in warning
+        big = {'rmem_max': 4 << 20, 'wmem_max': 4 << 20}
+        assert udp_buffer_shortfall(path, 'cloud_filter', big) is None
+        assert udp_buffer_shortfall(path, 'controller', small) is None  # small messages
+    for shm in (PROFILE, LOCAL_PROFILE):  # shared memory carries the large messages
+        assert udp_buffer_shortfall(str(resolve(shm)), 'cloud_filter', {'rmem_max': 1}) is None
+    bare = tmp_path / 'udp.xml'  # UDP only, no sizes: the kernel's defaults
+    bare.write_text(resolve(SMALL_PROFILE).read_text().replace(
+        '<sendBufferSize>4194304</sendBufferSize>', '').replace(
+        '<receiveBufferSize>4194304</receiveBufferSize>', ''))
+    warning = udp_buffer_shortfall(str(bare), 'depth_ingest', {'rmem_max': 4 << 20})
+    assert warning and 'receiveBufferSize not set' in warning

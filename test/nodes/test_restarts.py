@@ -44,7 +44,8 @@ EVENT_INPUTS = ('/goal', '/controller/goal')
 TIMEOUT = 60.0  # s per restart: a node's start-up on a loaded 2-core machine
 DEAF_MARGIN = max(2, RESTARTS * len(NODES) // 10)  # restarts left for deaf exits
 # Retried once: a reader can be wedged by a writer killed inside the middleware
-# (docs/transport.md, 'Known limit'), which this test then reports as a timeout.
+# (docs/transport.md, 'A killed writer can wedge a reader'), which this test then reports
+# as a timeout.
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.flaky(reruns=1),
               pytest.mark.timeout(180 + RESTARTS * len(NODES) * TIMEOUT)]
 
