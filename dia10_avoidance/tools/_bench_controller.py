@@ -44,6 +44,7 @@ from dia10_avoidance.core.control.obstacles import ObstacleSet
 from dia10_avoidance.core.model.control_points import ControlPoints
 from dia10_avoidance.core.model.loading import load_robot
 
+from ..nodes._fastdds import large_data_env
 from ._processes import ProcessGroup
 
 POINT_COUNTS = (0, 1000, 5000, 20000)
@@ -300,6 +301,7 @@ def run(args: argparse.Namespace) -> dict:
     domain = 150 + os.getpid() % 50
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    large_data_env(os.environ, 'controller')  # the controller runs in this process
     env = dict(os.environ)
     ros_args = ['bench', '--ros-args', '--params-file', profile_path]
     if args.realtime_priority < 0:

@@ -9,6 +9,7 @@ import sys
 import threading
 from typing import Any
 
+from ..nodes._fastdds import large_data_env
 from . import _ros_domain
 
 
@@ -20,6 +21,7 @@ def private_domain(first: int = 101, last: int = 200) -> tuple[int, Any]:
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.pop('ROS_STATIC_PEERS', None)
+    large_data_env(os.environ)  # this process's participant: the tools' localhost profile
     return domain, lock
 
 

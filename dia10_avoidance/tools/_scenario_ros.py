@@ -37,6 +37,7 @@ from dia10_avoidance.core.control.status import ControllerStatus
 from dia10_avoidance.core.model.body import capsules
 from dia10_avoidance.core.model.kinematics import quaternion_to_matrix
 
+from ..nodes._fastdds import large_data_env
 from ..sim.clearance import capsule_distances
 from ..sim.core_objects import robot_model
 from ..sim.metrics import orientation_error_norm, summarise
@@ -201,6 +202,7 @@ def run_ros(scenario: Scenario, workdir: Path, log=print,
                PYTHONUNBUFFERED='1', RCUTILS_LOGGING_BUFFERED_STREAM='0')
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    large_data_env(os.environ)  # this process's participant: the tools' localhost profile
     model = robot_model(scenario)
     recorder = _Recorder(scenario.profile.robot.joints, model.n)
     live = _Live(params, env, workdir, startup_timeout)

@@ -26,6 +26,7 @@ import time
 
 from dia10_avoidance.core.config.resources import resolve
 
+from ..nodes._fastdds import large_data_env
 from ._bench_controller import DEFAULT_PROFILE, loop_run
 
 
@@ -99,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     profile = str(resolve(args.profile))
     os.environ['ROS_DOMAIN_ID'] = str(150 + os.getpid() % 50)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    large_data_env(os.environ)  # this process's participant: the tools' localhost profile
     env = dict(os.environ)
     rclpy.init(args=['view_cost', '--ros-args', '--params-file', profile, '-p',
                      f'controller:realtime_priority:={args.realtime_priority}'])
