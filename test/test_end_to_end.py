@@ -12,8 +12,11 @@ joint states, the person's capsules of the scenario at the same scenario time):
   of the upper arm if the arm stood still: a single Kinect in front sees the person's back,
   so the perceived obstacle is farther than the true one);
 - after the person has left, the tool is back at p0 within 1 mm and R0 within 0.1 deg (over
-  the last 0.5 s of the run, 3 s after they have gone: with stale obstacle data the
-  controller still repels from the last cloud, so a stalled pipeline delays the return).
+  the last 0.5 s of the run). The run lasts RUN s of scenario time (3.4 s after they have
+  gone) and then goes on until the tool has held p0 for 0.5 s, up to RETURN_BY s: with
+  stale obstacle data the controller still repels from the last cloud, so on a loaded host
+  a stalled pipeline delays the return (once 68 mm off at 13 s in a clean-clone run while
+  the host's load average was 7-8). The time from which the tool stays at p0 is printed.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ PERSON = {
                'target': [1.05, 0.66, 1.34]}],
 }
 RUN = 13.0  # s of scenario time: the person is back at the start by 9.6 s
+RETURN_BY = 25.0  # s of scenario time: the longest the run goes on for the tool's return
 
 
 def test_person_approaching_the_tool_makes_the_arm_give_way_and_return(ros, robot, tmp_path):
@@ -69,6 +73,9 @@ def test_person_approaching_the_tool_makes_the_arm_give_way_and_return(ros, robo
         _wait(lambda: rec.start_ns is not None, 90.0, 'the first camera frame')
         _wait(lambda: rec.joints and rec.scenario_time(rec.joints[-1][0]) > RUN, 60.0,
               f'{RUN} s of the scenario')
+        _wait(lambda: _back_at_p0(robot, rec) or
+              rec.scenario_time(rec.joints[-1][0]) > RETURN_BY, 60.0,
+              f'the tool back at p0, or {RETURN_BY} s of the scenario')
         assert all(p.alive() for p in procs), [p.output()[-2000:] for p in procs
                                                if not p.alive()]
     finally:
@@ -102,11 +109,15 @@ def test_person_approaching_the_tool_makes_the_arm_give_way_and_return(ros, robo
 
     near = gap < 0.3  # the reach brings the hand to ~0.17 m of the tool
     after = t > leaves + 1.5
+    off = np.linalg.norm(tool - P0, axis=1) >= 1e-3
+    returned = t[np.flatnonzero(off)[-1] + 1] if off[-1] == 0 and off.any() else np.nan
     print(f'measured: tool gives way {1e3 * away[near].max():.2f} mm, min clearance '
           f'{1e3 * clearance.min():.1f} mm at {t[int(np.argmin(clearance))]:.2f} s, tool-person '
           f'{1e3 * gap.min():.0f} mm, error after leaving (max, last 0.5 s) '
           f'{1e3 * np.linalg.norm(tool[after] - P0, axis=1).max():.4f} mm, '
-          f'{1e3 * np.linalg.norm(tool[t > t[-1] - 0.5] - P0, axis=1).max():.4f} mm')
+          f'{1e3 * np.linalg.norm(tool[t > t[-1] - 0.5] - P0, axis=1).max():.4f} mm; '
+          f'back within 1 mm from {returned:.2f} s (the person gone at {leaves:.2f} s); run '
+          f'{t[-1]:.1f} s')
     assert near.any() and (t[near].max() - t[near].min()) > 1.0
     # Before the person arrives the tool holds p0.
     before = t < 1.0
@@ -129,6 +140,26 @@ def test_person_approaching_the_tool_makes_the_arm_give_way_and_return(ros, robo
     assert t[-1] > leaves + 2.5 and end.sum() > 10
     assert np.linalg.norm(tool[end] - P0, axis=1).max() < 1e-3
     assert np.degrees(angle[end]).max() < 0.1
+
+
+def _back_at_p0(robot, rec, hold: float = 0.5, tolerance: float = 1e-3) -> bool:
+    """Whether the joint states of the last ``hold`` s of scenario time put the tool within
+    ``tolerance`` m of p0 (the recorder's newest samples, after at least ``hold`` s)."""
+    with rec.lock:
+        samples = list(rec.joints[-2000:])
+    if not samples:
+        return False
+    last = rec.scenario_time(samples[-1][0])
+    recent = [qs for s, qs in samples if rec.scenario_time(s) > last - hold]
+    if len(recent) == len(samples):  # not yet ``hold`` s of samples
+        return False
+    q = robot.neutral()
+    index = robot.joint_index(DIA10_JOINTS)
+    for qs in recent[::10]:
+        q[index] = qs
+        if np.linalg.norm(robot.compute(q, jacobians=False).tool_position - P0) >= tolerance:
+            return False
+    return True
 
 
 def _wait(predicate, timeout: float, what: str) -> None:
