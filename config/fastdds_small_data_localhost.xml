@@ -15,6 +15,12 @@
     <transport_descriptor>
       <transport_id>dia10_udp_localhost</transport_id>
       <type>UDPv4</type>
+      <!-- 4 MB socket buffers (the kernel caps them at net.core.wmem_max / rmem_max): room
+           for a whole 640 x 480 depth image or raw cloud in flight, so that the same
+           profile carries the perception messages over UDP too when every node is given it
+           (DIA10_FASTDDS_PROFILE=udp; docs/transport.md). -->
+      <sendBufferSize>4194304</sendBufferSize>
+      <receiveBufferSize>4194304</receiveBufferSize>
       <maxInitialPeersRange>32</maxInitialPeersRange>
       <interfaceWhiteList>
         <address>127.0.0.1</address>

@@ -25,9 +25,9 @@ Left alone: a profile the user chose (``FASTRTPS_DEFAULT_PROFILES_FILE`` or
 ``FASTDDS_DEFAULT_PROFILES_FILE`` set to a file that is not one of the package's), another
 RMW (``RMW_IMPLEMENTATION`` not Fast DDS), and ``DIA10_FASTDDS_PROFILE=none`` (the
 middleware's defaults). ``DIA10_FASTDDS_PROFILE=shm`` gives every node the large-data
-profile (shared memory everywhere, as before the split), ``DIA10_FASTDDS_PROFILE=udp``
-config/fastdds_udp.xml (UDP everywhere with 4 MB socket buffers, no file in /dev/shm);
-``DIA10_FASTDDS_PROFILE=<path>`` gives every node that file.
+profile (shared memory everywhere, as before the split), ``DIA10_FASTDDS_PROFILE=udp`` the
+small-data one (UDP everywhere, no file in /dev/shm); ``DIA10_FASTDDS_PROFILE=<path>``
+gives every node that file.
 
 :func:`keep_large_buffers` is the other half of moving multi-megabyte messages quickly: a
 raw 640 x 480 cloud is 2.5-3.7 MB, and every take (the middleware's buffers, then the
@@ -55,8 +55,6 @@ PROFILE = 'package://dia10_avoidance/config/fastdds_large_data.xml'
 SMALL_PROFILE = 'package://dia10_avoidance/config/fastdds_small_data.xml'
 LOCAL_PROFILE = 'package://dia10_avoidance/config/fastdds_large_data_localhost.xml'
 LOCAL_SMALL_PROFILE = 'package://dia10_avoidance/config/fastdds_small_data_localhost.xml'
-UDP_PROFILE = 'package://dia10_avoidance/config/fastdds_udp.xml'
-LOCAL_UDP_PROFILE = 'package://dia10_avoidance/config/fastdds_udp_localhost.xml'
 PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 SWITCH = 'DIA10_FASTDDS_PROFILE'
 RANGE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
@@ -79,10 +77,6 @@ def _files(*uris: str) -> set[str]:
     return {str(resolve(uri)) for uri in uris}
 
 
-def _local_files() -> set[str]:
-    return _files(LOCAL_PROFILE, LOCAL_SMALL_PROFILE, LOCAL_UDP_PROFILE)
-
-
 def wants_localhost(env: MutableMapping[str, str]) -> bool:
     """Whether ``env`` asks for discovery on this host only, in a form the package's
     profiles carry: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (or the older
@@ -95,7 +89,7 @@ def wants_localhost(env: MutableMapping[str, str]) -> bool:
     if env.get(RANGE) == 'LOCALHOST' or env.get('ROS_LOCALHOST_ONLY') == '1':
         return True
     return (env.get(RANGE) == 'SYSTEM_DEFAULT'
-            and env.get(PROFILE_VARIABLES[0]) in _local_files())
+            and env.get(PROFILE_VARIABLES[0]) in _files(LOCAL_PROFILE, LOCAL_SMALL_PROFILE))
 
 
 def hold_to_localhost(env: MutableMapping[str, str]) -> None:
@@ -113,7 +107,7 @@ def large_data_env(env: MutableMapping[str, str], node: str | None = None) -> st
     Under LOCALHOST discovery the profile is the node's ``*_localhost.xml`` twin and rmw is
     asked for SYSTEM_DEFAULT (:func:`hold_to_localhost`); a file of the user's own is given
     the range as it is."""
-    ours = _files(PROFILE, SMALL_PROFILE, UDP_PROFILE) | _local_files()
+    ours = _files(PROFILE, SMALL_PROFILE, LOCAL_PROFILE, LOCAL_SMALL_PROFILE)
     for name in PROFILE_VARIABLES:
         if env.get(name) and env[name] not in ours:
             return env[name]
@@ -127,12 +121,12 @@ def large_data_env(env: MutableMapping[str, str], node: str | None = None) -> st
     if choice.lower() == 'shm':
         choice = profile_for(None, localhost)
     elif choice.lower() == 'udp':
-        choice = LOCAL_UDP_PROFILE if localhost else UDP_PROFILE
+        choice = profile_for('controller', localhost)
     path = str(resolve(choice or profile_for(node, localhost)))
     for name in PROFILE_VARIABLES[1:]:
         env.pop(name, None)
     env[PROFILE_VARIABLES[0]] = path
-    if path in _local_files():
+    if path in _files(LOCAL_PROFILE, LOCAL_SMALL_PROFILE):
         hold_to_localhost(env)
     return path
 

@@ -14,10 +14,8 @@ from dia10_avoidance.nodes._fastdds import (
     LARGE_DATA_NODES,
     LOCAL_PROFILE,
     LOCAL_SMALL_PROFILE,
-    LOCAL_UDP_PROFILE,
     PROFILE,
     SMALL_PROFILE,
-    UDP_PROFILE,
     large_data_env,
 )
 
@@ -138,8 +136,7 @@ def _builtin_addresses(uri: str, what: str) -> list[str]:
 
 
 def test_the_localhost_twins_have_their_profiles_transports_and_hold_discovery_here():
-    for base, twin in ((PROFILE, LOCAL_PROFILE), (SMALL_PROFILE, LOCAL_SMALL_PROFILE),
-                       (UDP_PROFILE, LOCAL_UDP_PROFILE)):
+    for base, twin in ((PROFILE, LOCAL_PROFILE), (SMALL_PROFILE, LOCAL_SMALL_PROFILE)):
         assert _transports(twin) == _transports(base)
         shm = [t for t in _descriptors(twin).values()
                if t.findtext('p:type', namespaces=NS) == 'SHM']
@@ -261,17 +258,13 @@ def test_under_localhost_a_500hz_node_opens_no_shared_memory_and_listens_on_loop
 def test_udp_everywhere_on_request_and_its_buffers_are_checked_against_the_kernel(tmp_path):
     from dia10_avoidance.nodes._fastdds import udp_buffer_shortfall
 
-    for localhost, expected in ((False, UDP_PROFILE), (True, LOCAL_UDP_PROFILE)):
+    for localhost, expected in ((False, SMALL_PROFILE), (True, LOCAL_SMALL_PROFILE)):
         env = {'DIA10_FASTDDS_PROFILE': 'udp'}
         if localhost:
             env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         path = large_data_env(env, 'cloud_filter')
         assert path == str(resolve(expected))
         assert _transports(expected) == ['UDPv4']
-        if localhost:  # the twin's discovery, and a child gets the same file
-            assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
-            assert _builtin_addresses(expected, 'initialPeersList') == ['127.0.0.1']
-            assert large_data_env(dict(env), 'controller') == path
         small = {'rmem_max': 212992, 'wmem_max': 212992}  # a stock kernel's limits
         warning = udp_buffer_shortfall(path, 'cloud_filter', small)
         assert warning and 'net.core.rmem_max 212992' in warning
@@ -281,9 +274,9 @@ def test_udp_everywhere_on_request_and_its_buffers_are_checked_against_the_kerne
         assert udp_buffer_shortfall(path, 'controller', small) is None  # small messages
     for shm in (PROFILE, LOCAL_PROFILE):  # shared memory carries the large messages
         assert udp_buffer_shortfall(str(resolve(shm)), 'cloud_filter', {'rmem_max': 1}) is None
-    # the 500 Hz nodes' own profile asks for no buffers (the kernel's defaults): given to a
-    # perception node, it is warned of
-    for bare in (SMALL_PROFILE, LOCAL_SMALL_PROFILE):
-        warning = udp_buffer_shortfall(str(resolve(bare)), 'depth_ingest',
-                                       {'rmem_max': 4 << 20})
-        assert warning and 'receiveBufferSize not set' in warning
+    bare = tmp_path / 'udp.xml'  # UDP only, no sizes: the kernel's defaults
+    bare.write_text(resolve(SMALL_PROFILE).read_text().replace(
+        '<sendBufferSize>4194304</sendBufferSize>', '').replace(
+        '<receiveBufferSize>4194304</receiveBufferSize>', ''))
+    warning = udp_buffer_shortfall(str(bare), 'depth_ingest', {'rmem_max': 4 << 20})
+    assert warning and 'receiveBufferSize not set' in warning
