@@ -22,6 +22,7 @@ joint states, the person's capsules of the scenario at the same scenario time):
 from __future__ import annotations
 
 from pathlib import Path
+import time
 
 import numpy as np
 import pytest
@@ -73,9 +74,16 @@ def test_person_approaching_the_tool_makes_the_arm_give_way_and_return(ros, robo
         _wait(lambda: rec.start_ns is not None, 90.0, 'the first camera frame')
         _wait(lambda: rec.joints and rec.scenario_time(rec.joints[-1][0]) > RUN, 60.0,
               f'{RUN} s of the scenario')
-        _wait(lambda: _back_at_p0(robot, rec) or
-              rec.scenario_time(rec.joints[-1][0]) > RETURN_BY, 60.0,
-              f'the tool back at p0, or {RETURN_BY} s of the scenario')
+        checked = [0.0]  # wall time of the last check: at most 5 a second (FK in this process)
+
+        def returned() -> bool:
+            if time.monotonic() - checked[0] < 0.2:
+                return False
+            checked[0] = time.monotonic()
+            return (_back_at_p0(robot, rec)
+                    or rec.scenario_time(rec.joints[-1][0]) > RETURN_BY)
+
+        _wait(returned, 60.0, f'the tool back at p0, or {RETURN_BY} s of the scenario')
         assert all(p.alive() for p in procs), [p.output()[-2000:] for p in procs
                                                if not p.alive()]
     finally:

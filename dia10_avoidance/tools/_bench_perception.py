@@ -83,7 +83,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='comma-separated transports for the node run, each run in turn '
                         '(--transport-rounds times, alternating): package (the package '
                         'profiles: shared memory for images and clouds, UDP for the rest), '
-                        'udp (UDP only in every process, nothing in /dev/shm); default '
+                        'udp (UDP only in every process, nothing in /dev/shm, the kernel '
+                        'default socket buffers), udp-4mb (the same with 4 MB socket buffers: '
+                        'DIA10_FASTDDS_PROFILE=udp, as far as net.core.rmem_max allows), '
+                        'rmw-localhost (the package profiles with LOCALHOST discovery left to '
+                        'rmw, which adds its own shared memory to every node); default '
                         'package')
     parser.add_argument('--transport-rounds', type=int, default=1,
                         help='runs of each transport in --transports, alternating (default 1)')

@@ -66,24 +66,24 @@ def _fastdds_environment(shm_segment_mb: int | None, logs: Path, transport: str 
     file the nodes and this process use. The node run is held to this host (LOCALHOST
     discovery, which the package's profiles carry themselves: nodes/_fastdds.py).
     ``transport`` (:data:`TRANSPORTS`): 'package' the package's profiles; 'udp' every
-    process on the small-data profile (UDP only); 'udp-4mb' the same with 4 MB socket
-    buffers (as far as net.core.rmem_max / wmem_max allow); 'rmw-localhost' the package's
+    process on the small-data profile with the kernel's default socket buffers (its buffer
+    sizes taken out); 'udp-4mb' every process on the small-data profile as shipped, with
+    its 4 MB buffers (``DIA10_FASTDDS_PROFILE=udp``; as far as net.core.rmem_max /
+    wmem_max allow); 'rmw-localhost' the package's
     profiles with LOCALHOST left to rmw, which adds its own transports to every node (as
     before the localhost twins)."""
     saved = {k: os.environ.get(k) for k in (*PROFILE_VARIABLES, SWITCH, RANGE,
                                             LOCALHOST_SWITCH, 'ROS_LOCALHOST_ONLY')}
     try:
         os.environ[RANGE] = 'LOCALHOST'
-        if transport == 'udp':
-            os.environ[SWITCH] = 'udp'
-        elif transport == 'udp-4mb':
-            xml = logs / 'fastdds_udp_4mb.xml'
-            buffers = ''.join(f'<{k}>{4 << 20}</{k}>'
-                              for k in ('sendBufferSize', 'receiveBufferSize'))
-            xml.write_text(resolve(LOCAL_SMALL_PROFILE).read_text().replace(
-                '<type>UDPv4</type>', f'<type>UDPv4</type>{buffers}', 1))
+        if transport == 'udp':  # the small-data profile without its buffer sizes
+            xml = logs / 'fastdds_udp_kernel_buffers.xml'
+            xml.write_text(re.sub(r'\s*<(send|receive)BufferSize>\d+</(send|receive)BufferSize>',
+                                  '', resolve(LOCAL_SMALL_PROFILE).read_text()))
             os.environ[PROFILE_VARIABLES[0]] = str(xml)
             hold_to_localhost(os.environ)
+        elif transport == 'udp-4mb':  # DIA10_FASTDDS_PROFILE=udp: its 4 MB buffers
+            os.environ[SWITCH] = 'udp'
         elif transport == 'rmw-localhost':
             os.environ[LOCALHOST_SWITCH] = 'rmw'
         elif shm_segment_mb is not None and shm_segment_mb > 0:
